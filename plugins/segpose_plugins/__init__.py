@@ -1,0 +1,6 @@
+"""segpose's built-in plugins.
+
+Each module registers its classes through the ``segpose`` entry-point group,
+exactly as a third-party package would (see ``pyproject.toml``); the core
+never imports this package.
+"""

@@ -1,0 +1,1 @@
+"""Built-in pose estimators: ``svd``, ``pct``, ``solidification``."""

@@ -1,0 +1,218 @@
+"""The three plugin interfaces: :class:`Prefilter`, :class:`PoseEstimator`, :class:`Dataset`.
+
+A plugin is a small class in the scikit-learn style:
+
+* every parameter is an explicit keyword argument of ``__init__`` (with its
+  unit in its name: ``cutoff_hz``, ``measurement_std``), stored under the same
+  attribute name and nothing else happens in ``__init__``;
+* :meth:`Component.get_params` reads them back from the signature, so that
+  ``type(p)(**p.get_params())`` is an equal object;
+* there is no hidden state: ``apply`` / ``estimate`` / ``trials`` depend only on the
+  parameters and the input, and never modify the input;
+* :meth:`Component.validate` checks the parameters and raises
+  :class:`~segpose.errors.ParameterError` naming the one that is wrong; the
+  registry calls it when it builds an instance, so mistakes surface before a run.
+
+The conformance suite :mod:`segpose.testing` checks all of this.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .data import MarkerTrajectories, PoseSeries, Trial
+
+
+def format_value(value: Any) -> str:
+    """Deterministic short text of a parameter value, used in instance names.
+
+    Integral floats print as integers (``6.0`` → ``6``), other floats with
+    ``repr`` (shortest round-trip), sequences as ``[a,b]`` and mappings as
+    ``{k:v}`` with sorted keys.
+    """
+    if isinstance(value, bool) or value is None:
+        return str(value).lower() if isinstance(value, bool) else "none"
+    if isinstance(value, int | np.integer):
+        return str(int(value))
+    if isinstance(value, float | np.floating):
+        v = float(value)
+        if math.isfinite(v) and v.is_integer() and abs(v) < 1e15:
+            return str(int(v))
+        return repr(v)
+    if isinstance(value, str):
+        return value
+    if isinstance(value, dict):
+        return "{" + ",".join(f"{k}:{format_value(value[k])}" for k in sorted(value)) + "}"
+    if isinstance(value, list | tuple | np.ndarray):
+        return "[" + ",".join(format_value(v) for v in value) + "]"
+    return repr(value)
+
+
+def _same(a: Any, b: Any) -> bool:
+    try:
+        return bool(np.array_equal(np.asarray(a, dtype=object), np.asarray(b, dtype=object)))
+    except Exception:
+        return a is b
+
+
+class Component:
+    """Behaviour shared by every plugin class.
+
+    Subclasses set the class attributes :attr:`name` (the registry name, lower
+    case) and, optionally, :attr:`version` (defaults to the version of the
+    distribution that registers the plugin).
+    """
+
+    #: Registry name of the plugin (set by each subclass).
+    name: ClassVar[str] = ""
+    #: Kind of plugin: "prefilter", "estimator" or "dataset".
+    kind: ClassVar[str] = ""
+    #: Version of the plugin's algorithm; ``None`` = its distribution's version.
+    version: ClassVar[str | None] = None
+
+    @classmethod
+    def _param_names(cls) -> list[str]:
+        sig = inspect.signature(cls.__init__)
+        names = []
+        for p in sig.parameters.values():
+            if p.name == "self":
+                continue
+            if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+                raise TypeError(
+                    f"{cls.__name__}.__init__ must list its parameters explicitly (no *args/**kwargs)"
+                )
+            names.append(p.name)
+        return names
+
+    @classmethod
+    def param_defaults(cls) -> dict[str, Any]:
+        """Default value of each parameter (``inspect.Parameter.empty`` if required)."""
+        sig = inspect.signature(cls.__init__)
+        return {n: sig.parameters[n].default for n in cls._param_names()}
+
+    def get_params(self) -> dict[str, Any]:
+        """The constructor parameters of this instance, by name."""
+        return {n: getattr(self, n) for n in self._param_names()}
+
+    def with_params(self, **params: Any) -> Component:
+        """A new instance with some parameters changed (this one is unchanged)."""
+        unknown = set(params) - set(self._param_names())
+        if unknown:
+            raise TypeError(f"{self.name}: unknown parameter(s) {sorted(unknown)}")
+        return type(self)(**{**self.get_params(), **params})
+
+    def validate(self) -> None:
+        """Check the parameters; raise :class:`~segpose.errors.ParameterError` if one is wrong.
+
+        The default accepts anything; plugins override it.
+        """
+
+    @property
+    def label(self) -> str:
+        """Deterministic name of this configured instance, e.g. ``butterworth[cutoff_hz=6,order=4]``.
+
+        Only parameters that differ from their defaults are shown, sorted by name,
+        so the label of a default instance is just the plugin name.
+        """
+        defaults = self.param_defaults()
+        shown = {
+            k: v
+            for k, v in self.get_params().items()
+            if defaults.get(k, inspect.Parameter.empty) is inspect.Parameter.empty
+            or not _same(v, defaults[k])
+        }
+        if not shown:
+            return self.name
+        return f"{self.name}[" + ",".join(f"{k}={format_value(shown[k])}" for k in sorted(shown)) + "]"
+
+    def __repr__(self) -> str:
+        params = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"{type(self).__name__}({params})"
+
+    def __eq__(self, other: object) -> bool:
+        if type(self) is not type(other):
+            return NotImplemented
+        assert isinstance(other, Component)
+        a, b = self.get_params(), other.get_params()
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+
+    def __hash__(self) -> int:
+        return hash((type(self), self.label))
+
+
+class Prefilter(Component, ABC):
+    """Marker trajectories in, marker trajectories out (same markers, rate and units).
+
+    Class attributes declare how the filter treats missing samples, and the
+    conformance suite holds the plugin to its declaration:
+
+    ``fills_gaps``
+        True if the filter may return finite values where the input was NaN
+        (e.g. a Kalman filter predicting through a short gap). If False, NaN
+        input samples stay NaN.
+    ``channel_independent``
+        True if each coordinate channel is filtered on its own, so a gap in one
+        marker cannot change another marker's output.
+    """
+
+    kind: ClassVar[str] = "prefilter"
+    fills_gaps: ClassVar[bool] = False
+    channel_independent: ClassVar[bool] = True
+
+    @abstractmethod
+    def apply(self, markers: MarkerTrajectories) -> MarkerTrajectories:
+        """Filter ``markers`` and return new trajectories (the input is not modified)."""
+
+    @property
+    def unit_invariant(self) -> bool:
+        """True if filtering then converting units equals converting then filtering.
+
+        Plugins whose length parameters are given in the trial's units (rather
+        than in named units) return False when such a parameter is set.
+        """
+        return True
+
+
+class PoseEstimator(Component, ABC):
+    """One cluster's marker trajectories in, its pose series out.
+
+    The output describes the motion since the reference configuration (see
+    :class:`~segpose.data.PoseSeries`). Frames with fewer than three usable,
+    non-collinear markers get a NaN pose; an input with no usable frame at all,
+    fewer than three markers, or only collinear markers raises
+    :class:`~segpose.errors.DataError`.
+
+    ``uses_partial_frames``
+        True if a frame with some markers missing (but at least three usable)
+        still gets a pose; False if any missing marker makes the frame NaN.
+    """
+
+    kind: ClassVar[str] = "estimator"
+    uses_partial_frames: ClassVar[bool] = True
+
+    @abstractmethod
+    def estimate(self, markers: MarkerTrajectories) -> PoseSeries:
+        """Estimate the cluster's pose in every frame of ``markers``."""
+
+
+class Dataset(Component, ABC):
+    """A source of trials: a simulator, a file, a folder of recordings."""
+
+    kind: ClassVar[str] = "dataset"
+
+    @abstractmethod
+    def trials(self) -> Iterator[Trial]:
+        """Yield the trials, in a deterministic order, each with a unique ``name``."""
+
+
+PLUGIN_KINDS: dict[str, type[Component]] = {
+    "prefilter": Prefilter,
+    "estimator": PoseEstimator,
+    "dataset": Dataset,
+}

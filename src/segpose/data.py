@@ -1,0 +1,401 @@
+"""The data model: marker trajectories, trials with their truth, pose series.
+
+Conventions shared by every part of segpose
+-------------------------------------------
+* Time is the first axis of every array; ``T`` is the number of frames.
+* Positions are float64 in the units the object states (``"mm"`` or ``"m"``, or
+  ``"cm"``); conversion is explicit (:meth:`MarkerTrajectories.to_units`), never
+  guessed.
+* NaN marks a missing sample (an occluded marker, an undefined pose).
+* Rotations are proper 3 x 3 matrices acting on column vectors.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import DataError
+
+#: Length units segpose understands, with their size in millimetres.
+UNITS_IN_MM: dict[str, float] = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
+
+
+def unit_scale(from_units: str, to_units: str) -> float:
+    """Factor that converts a length from ``from_units`` to ``to_units``.
+
+    Parameters
+    ----------
+    from_units, to_units : str
+        Units among :data:`UNITS_IN_MM`.
+
+    Returns
+    -------
+    float
+        Multiply a length in ``from_units`` by this to get ``to_units``.
+    """
+    for u in (from_units, to_units):
+        if u not in UNITS_IN_MM:
+            raise DataError(f"unknown length unit {u!r}; known units: {sorted(UNITS_IN_MM)}")
+    return UNITS_IN_MM[from_units] / UNITS_IN_MM[to_units]
+
+
+def _check_rate(rate: float, source: str | None) -> float:
+    rate = float(rate)
+    if not np.isfinite(rate) or rate <= 0:
+        raise DataError(f"sampling rate must be a positive number of Hz, got {rate!r}", source=source)
+    return rate
+
+
+@dataclass(frozen=True, eq=False)
+class MarkerTrajectories:
+    """Positions of named markers over time.
+
+    Parameters
+    ----------
+    positions : array_like, shape (T, n, 3)
+        Marker positions, NaN where a marker is missing.
+    names : sequence of str, length n
+        Marker labels, unique.
+    rate : float
+        Sampling rate in Hz.
+    units : str
+        Length unit of ``positions``: ``"mm"``, ``"cm"`` or ``"m"``.
+    start_s : float
+        Time of the first frame in seconds.
+    source : str, optional
+        Where the data came from (a file path, a dataset name), used in error messages.
+
+    Notes
+    -----
+    The object is immutable by convention: methods return new objects and the
+    array is never modified in place by segpose or by a conforming plugin
+    (:mod:`segpose.testing` checks this).
+    """
+
+    positions: NDArray[np.float64]
+    names: tuple[str, ...]
+    rate: float
+    units: str = "mm"
+    start_s: float = 0.0
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        pos = np.asarray(self.positions, dtype=np.float64)
+        if pos.ndim != 3 or pos.shape[2] != 3:
+            raise DataError(
+                f"positions must have shape (T, n, 3), got {pos.shape}", source=self.source
+            )
+        names = tuple(str(n) for n in self.names)
+        if len(names) != pos.shape[1]:
+            raise DataError(
+                f"{len(names)} marker names for {pos.shape[1]} markers in positions",
+                source=self.source,
+            )
+        seen: set[str] = set()
+        for n in names:
+            if n in seen:
+                raise DataError("marker name appears twice", source=self.source, marker=n)
+            seen.add(n)
+        if self.units not in UNITS_IN_MM:
+            raise DataError(
+                f"unknown length unit {self.units!r}; known units: {sorted(UNITS_IN_MM)}",
+                source=self.source,
+            )
+        if np.isinf(pos).any():
+            t, i, _ = np.argwhere(np.isinf(pos))[0]
+            raise DataError("infinite coordinate", source=self.source, marker=names[i], frame=int(t))
+        object.__setattr__(self, "positions", pos)
+        object.__setattr__(self, "names", names)
+        object.__setattr__(self, "rate", _check_rate(self.rate, self.source))
+        object.__setattr__(self, "start_s", float(self.start_s))
+
+    # -- shape -------------------------------------------------------------
+    @property
+    def n_frames(self) -> int:
+        """Number of frames ``T``."""
+        return int(self.positions.shape[0])
+
+    @property
+    def n_markers(self) -> int:
+        """Number of markers ``n``."""
+        return int(self.positions.shape[1])
+
+    @property
+    def time(self) -> NDArray[np.float64]:
+        """Time of each frame in seconds, shape (T,)."""
+        return self.start_s + np.arange(self.n_frames) / self.rate
+
+    @property
+    def visible(self) -> NDArray[np.bool_]:
+        """True where a marker has all three coordinates, shape (T, n)."""
+        return np.isfinite(self.positions).all(axis=2)
+
+    # -- derived objects -----------------------------------------------------
+    def index(self, name: str) -> int:
+        """Column of marker ``name``; :class:`DataError` naming it if absent."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise DataError(
+                f"no such marker; the trial has {list(self.names)}",
+                source=self.source,
+                marker=name,
+            ) from None
+
+    def select(self, names: Sequence[str]) -> MarkerTrajectories:
+        """The markers ``names``, in that order."""
+        idx = [self.index(n) for n in names]
+        return self.with_positions(self.positions[:, idx, :], names=[self.names[i] for i in idx])
+
+    def with_positions(
+        self, positions: ArrayLike, names: Sequence[str] | None = None
+    ) -> MarkerTrajectories:
+        """A copy with new positions (same rate, units, start and source)."""
+        return MarkerTrajectories(
+            positions=np.asarray(positions, dtype=np.float64),
+            names=tuple(self.names if names is None else names),
+            rate=self.rate,
+            units=self.units,
+            start_s=self.start_s,
+            source=self.source,
+        )
+
+    def to_units(self, units: str) -> MarkerTrajectories:
+        """The same trajectories expressed in ``units``."""
+        if units == self.units:
+            return self
+        scale = unit_scale(self.units, units)
+        return MarkerTrajectories(
+            self.positions * scale, self.names, self.rate, units, self.start_s, self.source
+        )
+
+    def frames(self, start: int, stop: int) -> MarkerTrajectories:
+        """Frames ``start:stop`` (time origin moved accordingly)."""
+        return MarkerTrajectories(
+            self.positions[start:stop],
+            self.names,
+            self.rate,
+            self.units,
+            self.start_s + start / self.rate,
+            self.source,
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"MarkerTrajectories(T={self.n_frames}, n={self.n_markers}, rate={self.rate:g} Hz, "
+            f"units={self.units!r}, missing={int((~self.visible).sum())} samples)"
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class PoseSeries:
+    """Rigid poses over time, with per-frame diagnostics.
+
+    For an estimator's output the pose is the motion of the cluster since its
+    reference configuration: a cluster point whose reference position, centred on
+    the reference centroid, is ``p_ref`` is at ``rotations[t] @ p_ref +
+    translations[t]`` at frame ``t``. For a ground truth
+    (:attr:`Truth.poses`) it is the bone's anatomical frame in the lab:
+    ``rotations[t]`` maps bone coordinates to lab coordinates and
+    ``translations[t]`` is the bone origin in the lab.
+
+    Parameters
+    ----------
+    rotations : array_like, shape (T, 3, 3)
+        NaN where the pose is undefined.
+    translations : array_like, shape (T, 3)
+        In ``units``; NaN where undefined.
+    rate : float
+        Sampling rate in Hz.
+    units : str
+        Length unit of the translations.
+    reference : array_like, shape (n, 3), optional
+        For estimator output: the reference configuration, centred on its centroid.
+    reference_centroid : array_like, shape (3,), optional
+        Lab position of the reference configuration's centroid.
+    names : sequence of str, optional
+        Markers the pose was estimated from (order of ``reference``).
+    diagnostics : mapping, optional
+        Per-frame arrays of length T (residuals, weights, flags) and scalar counts.
+    start_s : float
+        Time of the first frame in seconds.
+    """
+
+    rotations: NDArray[np.float64]
+    translations: NDArray[np.float64]
+    rate: float
+    units: str = "mm"
+    reference: NDArray[np.float64] | None = None
+    reference_centroid: NDArray[np.float64] | None = None
+    names: tuple[str, ...] = ()
+    diagnostics: Mapping[str, Any] = field(default_factory=dict)
+    start_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        rot = np.asarray(self.rotations, dtype=np.float64)
+        tra = np.asarray(self.translations, dtype=np.float64)
+        if rot.ndim != 3 or rot.shape[1:] != (3, 3):
+            raise DataError(f"rotations must have shape (T, 3, 3), got {rot.shape}")
+        if tra.shape != (rot.shape[0], 3):
+            raise DataError(f"translations must have shape ({rot.shape[0]}, 3), got {tra.shape}")
+        if self.units not in UNITS_IN_MM:
+            raise DataError(f"unknown length unit {self.units!r}")
+        object.__setattr__(self, "rotations", rot)
+        object.__setattr__(self, "translations", tra)
+        object.__setattr__(self, "rate", _check_rate(self.rate, None))
+        object.__setattr__(self, "names", tuple(self.names))
+        object.__setattr__(self, "diagnostics", dict(self.diagnostics))
+        if self.reference is not None:
+            object.__setattr__(self, "reference", np.asarray(self.reference, dtype=np.float64))
+        if self.reference_centroid is not None:
+            object.__setattr__(
+                self, "reference_centroid", np.asarray(self.reference_centroid, dtype=np.float64)
+            )
+
+    @property
+    def n_frames(self) -> int:
+        """Number of frames ``T``."""
+        return int(self.rotations.shape[0])
+
+    @property
+    def time(self) -> NDArray[np.float64]:
+        """Time of each frame in seconds, shape (T,)."""
+        return self.start_s + np.arange(self.n_frames) / self.rate
+
+    @property
+    def valid(self) -> NDArray[np.bool_]:
+        """True where the pose is defined (finite rotation and translation), shape (T,)."""
+        return np.isfinite(self.rotations).all(axis=(1, 2)) & np.isfinite(self.translations).all(
+            axis=1
+        )
+
+    def transform(self, points: ArrayLike) -> NDArray[np.float64]:
+        """Apply each frame's pose to ``points`` (shape (n, 3)) → shape (T, n, 3)."""
+        p = np.asarray(points, dtype=np.float64)
+        return np.einsum("tij,nj->tni", self.rotations, p) + self.translations[:, None, :]
+
+    def __repr__(self) -> str:
+        return (
+            f"PoseSeries(T={self.n_frames}, rate={self.rate:g} Hz, units={self.units!r}, "
+            f"undefined={int((~self.valid).sum())} frames)"
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Truth:
+    """What is known to be true about a trial.
+
+    Parameters
+    ----------
+    angle_deg : array_like, shape (T,), optional
+        A reference angle in degrees (e.g. the pendulum's encoder angle θ(t)).
+    angle_axis : array_like, shape (3,), optional
+        The lab axis the reference angle is measured about (right-hand rule).
+    poses : mapping of str to PoseSeries
+        For each cluster (or segment) with a known bone pose, that pose in the lab
+        (bone-to-lab rotation, bone origin in the lab).
+    angles : mapping of str to array_like
+        Other reference angle series in degrees, by name (e.g. ``"knee_FE"``).
+    """
+
+    angle_deg: NDArray[np.float64] | None = None
+    angle_axis: NDArray[np.float64] | None = None
+    poses: Mapping[str, PoseSeries] = field(default_factory=dict)
+    angles: Mapping[str, NDArray[np.float64]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.angle_deg is not None:
+            object.__setattr__(self, "angle_deg", np.asarray(self.angle_deg, dtype=np.float64))
+        if self.angle_axis is not None:
+            axis = np.asarray(self.angle_axis, dtype=np.float64).reshape(3)
+            norm = float(np.linalg.norm(axis))
+            if not np.isfinite(norm) or norm == 0:
+                raise DataError(f"angle_axis must be a non-zero 3-vector, got {axis.tolist()}")
+            object.__setattr__(self, "angle_axis", axis / norm)
+        object.__setattr__(self, "poses", dict(self.poses))
+        object.__setattr__(
+            self, "angles", {k: np.asarray(v, dtype=np.float64) for k, v in self.angles.items()}
+        )
+
+    @property
+    def empty(self) -> bool:
+        """True when nothing is known."""
+        return self.angle_deg is None and not self.poses and not self.angles
+
+
+@dataclass(frozen=True, eq=False)
+class Trial:
+    """One recording: markers, named clusters, truth and metadata.
+
+    Parameters
+    ----------
+    markers : MarkerTrajectories
+        All markers of the trial.
+    clusters : mapping of str to sequence of str
+        Named marker subsets (e.g. ``static``, ``appendage``, ``thigh``); every name
+        must be a marker of ``markers``.
+    truth : Truth
+        What is known to be true (may be empty).
+    name : str
+        A short deterministic name of the trial (used in cell names).
+    metadata : mapping
+        Free-form facts: source file, subject, task, units, simulator frequencies …
+    """
+
+    markers: MarkerTrajectories
+    clusters: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    truth: Truth = field(default_factory=Truth)
+    name: str = "trial"
+    metadata: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        clusters = {str(k): tuple(v) for k, v in self.clusters.items()}
+        for cname, members in clusters.items():
+            if not members:
+                raise DataError(f"cluster {cname!r} has no marker", source=self.markers.source)
+            for m in members:
+                if m not in self.markers.names:
+                    raise DataError(
+                        f"cluster {cname!r} names a marker the trial does not have "
+                        f"(markers: {list(self.markers.names)})",
+                        source=self.markers.source,
+                        marker=m,
+                    )
+        object.__setattr__(self, "clusters", clusters)
+        object.__setattr__(self, "metadata", dict(self.metadata))
+        T = self.markers.n_frames
+        if self.truth.angle_deg is not None and self.truth.angle_deg.shape != (T,):
+            raise DataError(
+                f"truth angle has shape {self.truth.angle_deg.shape}, expected ({T},)",
+                source=self.markers.source,
+            )
+        for cname, pose in self.truth.poses.items():
+            if pose.n_frames != T:
+                raise DataError(
+                    f"truth pose {cname!r} has {pose.n_frames} frames, the markers {T}",
+                    source=self.markers.source,
+                )
+
+    def cluster(self, name: str) -> MarkerTrajectories:
+        """The markers of cluster ``name``."""
+        if name not in self.clusters:
+            raise DataError(
+                f"no cluster {name!r}; the trial defines {sorted(self.clusters)}",
+                source=self.markers.source,
+            )
+        return self.markers.select(self.clusters[name])
+
+    def with_markers(self, markers: MarkerTrajectories) -> Trial:
+        """A copy with other markers (e.g. prefiltered), same clusters, truth and metadata."""
+        return Trial(markers, self.clusters, self.truth, self.name, self.metadata)
+
+    def __repr__(self) -> str:
+        return (
+            f"Trial({self.name!r}, {self.markers!r}, clusters={sorted(self.clusters)}, "
+            f"truth={'none' if self.truth.empty else 'yes'})"
+        )

@@ -1,0 +1,444 @@
+"""Conformance checks: does a plugin honour the segpose contract?
+
+Each check is a function ``check_xxx(plugin)`` that returns ``None`` when the
+plugin conforms and raises :class:`ConformanceError` naming the plugin, the
+rule broken and what was seen otherwise. :func:`plugin_checks` lists the
+checks that apply to a plugin instance; :func:`check_plugin` runs them all.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable, Iterator
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..base import Component, Dataset, PoseEstimator, Prefilter
+from ..data import MarkerTrajectories, PoseSeries, Trial
+from ..errors import DataError
+from ..geometry import random_rotation, rotation_distance
+from .synthetic import make_motion
+
+Check = Callable[[Component], None]
+
+#: Tolerance of exact rigid recovery (radians), as the contract states.
+RIGID_TOL_RAD = 1e-9
+#: Tolerance of the invariances on noisy, deforming data (radians).
+INVARIANCE_TOL_RAD = 1e-6
+
+
+class ConformanceError(AssertionError):
+    """A plugin does not honour the segpose contract."""
+
+
+def _fail(plugin: Component, check: str, message: str) -> None:
+    raise ConformanceError(f"{plugin.label} fails {check}: {message}")
+
+
+def _same_array(a: NDArray, b: NDArray) -> bool:
+    return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=True))
+
+
+# ---------------------------------------------------------------- common ----
+def check_params(plugin: Component) -> None:
+    """get_params round-trips, the label is deterministic, validate() accepts the instance."""
+    name = "check_params"
+    params = plugin.get_params()
+    try:
+        clone = type(plugin)(**params)
+    except Exception as exc:
+        _fail(plugin, name, f"type(p)(**p.get_params()) raised {exc!r}")
+    if clone.get_params().keys() != params.keys():
+        _fail(plugin, name, "get_params() of a clone has different keys")
+    if clone.label != plugin.label:
+        _fail(plugin, name, f"a clone has label {clone.label!r}, not {plugin.label!r}")
+    if not isinstance(plugin.label, str) or not plugin.label.startswith(plugin.name):
+        _fail(plugin, name, f"label {plugin.label!r} does not start with the plugin name")
+    plugin.validate()
+
+
+# ------------------------------------------------------------- estimators ----
+def _estimate(est: PoseEstimator, markers: MarkerTrajectories, check: str) -> PoseSeries:
+    before = markers.positions.copy()
+    try:
+        pose = est.estimate(markers)
+    except Exception as exc:
+        _fail(est, check, f"estimate() raised {type(exc).__name__}: {exc}")
+        raise  # unreachable
+    if not _same_array(before, markers.positions):
+        _fail(est, check, "estimate() modified its input positions")
+    if not isinstance(pose, PoseSeries):
+        _fail(est, check, f"estimate() returned {type(pose).__name__}, not PoseSeries")
+    T = markers.n_frames
+    if pose.rotations.shape != (T, 3, 3) or pose.translations.shape != (T, 3):
+        _fail(
+            est,
+            check,
+            f"pose shapes {pose.rotations.shape}, {pose.translations.shape} for {T} frames",
+        )
+    if pose.rate != markers.rate or pose.units != markers.units:
+        _fail(
+            est,
+            check,
+            f"pose rate/units {pose.rate}/{pose.units} differ from input {markers.rate}/{markers.units}",
+        )
+    return pose
+
+
+def _relative_motion(pose: PoseSeries, ref: int = 0) -> tuple[NDArray, NDArray]:
+    """Rotation and translation taking frame ``ref``'s cluster to every frame."""
+    Rr = pose.rotations @ pose.rotations[ref].T
+    tr = pose.translations - np.einsum("tij,j->ti", Rr, pose.translations[ref])
+    return Rr, tr
+
+
+def check_estimator_output(est: Component) -> None:
+    """Shapes, rate and units of the output; proper rotations on deforming, noisy data."""
+    assert isinstance(est, PoseEstimator)
+    m = make_motion(200, 6, seed=11, artefact_mm=3.0, noise_mm=0.2)
+    pose = _estimate(est, m.markers, "check_estimator_output")
+    R = pose.rotations[pose.valid]
+    if len(R) < 0.9 * len(pose.rotations):
+        _fail(est, "check_estimator_output", f"only {len(R)} of 200 complete frames got a pose")
+    orth = np.abs(R @ np.swapaxes(R, 1, 2) - np.eye(3)).max() if len(R) else 0.0
+    det = np.abs(np.linalg.det(R) - 1).max() if len(R) else 0.0
+    if orth > 1e-9 or det > 1e-9:
+        _fail(est, "check_estimator_output", f"rotations not proper (|RRᵀ-I|={orth:.2e}, |det-1|={det:.2e})")
+
+
+def check_estimator_rigid_recovery(est: Component) -> None:
+    """A noise-free rigid cluster gives the exact motion (≤ 1e-9 rad; positions ≤ 1e-9 × size)."""
+    assert isinstance(est, PoseEstimator)
+    name = "check_estimator_rigid_recovery"
+    for n in (3, 4, 9):
+        m = make_motion(150, n, seed=3 + n)
+        pose = _estimate(est, m.markers, name)
+        if not pose.valid.all():
+            _fail(est, name, f"{int((~pose.valid).sum())} NaN poses on a complete {n}-marker rigid cluster")
+        Rr, tr = _relative_motion(pose)
+        Rt = m.rotations @ m.rotations[0].T
+        err = float(rotation_distance(Rr, Rt).max())
+        if err > RIGID_TOL_RAD:
+            _fail(est, name, f"rotation error {err:.3e} rad with {n} markers (tolerance {RIGID_TOL_RAD})")
+        x = m.markers.positions
+        pred = np.einsum("tij,nj->tni", Rr, x[0]) + tr[:, None, :]
+        perr = float(np.abs(pred - x).max())
+        if perr > 1e-9 * 1000:
+            _fail(est, name, f"motion maps frame-0 markers {perr:.3e} mm away from frame t")
+        if pose.reference is not None and pose.reference.shape == (n, 3):
+            fit = pose.transform(pose.reference)
+            ferr = float(np.abs(fit - x).max())
+            if ferr > 1e-6:
+                _fail(est, name, f"rotations[t] @ reference + translations[t] is {ferr:.3e} mm off")
+
+
+def check_estimator_global_invariance(est: Component) -> None:
+    """Rotating and translating the whole input rotates the estimated motion alike."""
+    assert isinstance(est, PoseEstimator)
+    name = "check_estimator_global_invariance"
+    m = make_motion(200, 6, seed=21, artefact_mm=4.0, noise_mm=0.3)
+    rng = np.random.default_rng(5)
+    G = random_rotation(rng)
+    c = np.array([1234.5, -321.0, 77.7])
+    moved = m.markers.with_positions(m.markers.positions @ G.T + c)
+    a = _estimate(est, m.markers, name)
+    b = _estimate(est, moved, name)
+    if not _same_array(a.valid, b.valid):
+        _fail(est, name, "moving the input changed which frames have a pose")
+    Ra, ta = _relative_motion(a)
+    Rb, tb = _relative_motion(b)
+    v = a.valid
+    err = float(rotation_distance(Rb[v], G @ Ra[v] @ G.T).max())
+    if err > INVARIANCE_TOL_RAD:
+        _fail(est, name, f"relative rotations differ by {err:.3e} rad after a global rigid move")
+    pa = np.einsum("tij,nj->tni", Ra, m.markers.positions[0]) + ta[:, None]
+    pb = np.einsum("tij,nj->tni", Rb, moved.positions[0]) + tb[:, None]
+    perr = float(np.abs(pb[v] - (pa[v] @ G.T + c)).max())
+    if perr > 1e-6 * 1000:
+        _fail(est, name, f"relative translations differ by {perr:.3e} mm after a global rigid move")
+
+
+def check_estimator_marker_order(est: Component) -> None:
+    """Reordering the markers of the cluster does not change the motion."""
+    assert isinstance(est, PoseEstimator)
+    name = "check_estimator_marker_order"
+    m = make_motion(200, 7, seed=31, artefact_mm=4.0, noise_mm=0.3)
+    perm = np.random.default_rng(2).permutation(7)
+    shuffled = m.markers.select([m.markers.names[i] for i in perm])
+    a = _estimate(est, m.markers, name)
+    b = _estimate(est, shuffled, name)
+    Ra, _ = _relative_motion(a)
+    Rb, _ = _relative_motion(b)
+    v = a.valid & b.valid
+    err = float(rotation_distance(Ra[v], Rb[v]).max()) if v.any() else 0.0
+    if err > INVARIANCE_TOL_RAD or not _same_array(a.valid, b.valid):
+        _fail(est, name, f"reordering markers changed the rotation by {err:.3e} rad")
+    if not np.allclose(a.translations[v], b.translations[v], rtol=0, atol=1e-6):
+        _fail(est, name, "reordering markers changed the translations")
+
+
+def check_estimator_units(est: Component) -> None:
+    """mm → m: rotations unchanged, translations scaled, output in the input's units."""
+    assert isinstance(est, PoseEstimator)
+    name = "check_estimator_units"
+    m = make_motion(150, 5, seed=41, artefact_mm=3.0, noise_mm=0.2)
+    a = _estimate(est, m.markers, name)
+    b = _estimate(est, m.markers.to_units("m"), name)
+    v = a.valid
+    err = float(rotation_distance(a.rotations[v], b.rotations[v]).max())
+    if err > INVARIANCE_TOL_RAD:
+        _fail(est, name, f"changing units mm → m changed rotations by {err:.3e} rad")
+    if not np.allclose(b.translations[v] * 1000, a.translations[v], rtol=0, atol=1e-6):
+        _fail(est, name, "translations in m × 1000 differ from those in mm")
+
+
+def check_estimator_gaps(est: Component) -> None:
+    """Missing markers: poses where ≥ 3 usable markers remain (if declared), NaN where fewer."""
+    assert isinstance(est, PoseEstimator)
+    name = "check_estimator_gaps"
+    m = make_motion(160, 6, seed=51)
+    x = m.markers.positions.copy()
+    x[20:30, 0] = np.nan  # one marker missing: 5 left
+    x[40:45, 1:3] = np.nan  # two missing: 4 left
+    x[60:62, 2] = np.nan
+    x[60:62, 4, 1] = np.nan  # a single NaN coordinate makes the marker missing
+    x[80:85, :4] = np.nan  # four missing: 2 left → NaN pose
+    x[100, :] = np.nan  # nothing visible → NaN pose
+    gapped = m.markers.with_positions(x)
+    pose = _estimate(est, gapped, name)
+    visible = gapped.visible.sum(axis=1)
+    must_nan = visible < 3
+    if pose.valid[must_nan].any():
+        _fail(est, name, f"frames {np.flatnonzero(must_nan & pose.valid).tolist()} have < 3 markers but a pose")
+    partial = (visible >= 3) & (visible < 6)
+    complete = visible == 6
+    if not pose.valid[complete].all():
+        _fail(est, name, f"complete frames {np.flatnonzero(complete & ~pose.valid).tolist()[:10]} got NaN")
+    if type(est).uses_partial_frames:
+        if not pose.valid[partial].all():
+            _fail(
+                est,
+                name,
+                "declares uses_partial_frames but frames "
+                f"{np.flatnonzero(partial & ~pose.valid).tolist()[:10]} with ≥ 3 markers got NaN",
+            )
+    elif pose.valid[partial].any():
+        _fail(est, name, "declares uses_partial_frames=False but posed frames with missing markers")
+    v = pose.valid
+    ref = int(np.flatnonzero(v)[0])
+    Rr = pose.rotations[v] @ pose.rotations[ref].T
+    Rt = m.rotations[v] @ m.rotations[ref].T
+    err = float(rotation_distance(Rr, Rt).max())
+    if err > RIGID_TOL_RAD:
+        _fail(est, name, f"rigid motion with gaps recovered with error {err:.3e} rad")
+
+
+def check_estimator_bad_input(est: Component) -> None:
+    """< 3 markers, all-NaN input and collinear markers raise DataError."""
+    assert isinstance(est, PoseEstimator)
+    name = "check_estimator_bad_input"
+    m = make_motion(50, 4, seed=61)
+    cases = {
+        "a 2-marker cluster": m.markers.select(list(m.markers.names[:2])),
+        "all-NaN input": m.markers.with_positions(np.full_like(m.markers.positions, np.nan)),
+    }
+    line = np.linspace(0, 1, 4)[:, None] * np.array([100.0, 20.0, 5.0])
+    cases["collinear markers"] = m.markers.with_positions(
+        np.broadcast_to(line, m.markers.positions.shape) + np.arange(50)[:, None, None]
+    )
+    for what, markers in cases.items():
+        try:
+            est.estimate(markers)
+        except DataError:
+            continue
+        except Exception as exc:
+            _fail(est, name, f"{what} raised {type(exc).__name__}: {exc}, expected segpose DataError")
+        _fail(est, name, f"{what} did not raise DataError")
+
+
+def check_estimator_deterministic(est: Component) -> None:
+    """Two calls on the same input (and on a deep copy of the plugin) give identical output."""
+    assert isinstance(est, PoseEstimator)
+    name = "check_estimator_deterministic"
+    m = make_motion(120, 6, seed=71, artefact_mm=4.0, noise_mm=0.3)
+    a = _estimate(est, m.markers, name)
+    b = _estimate(copy.deepcopy(est), m.markers, name)
+    c = _estimate(est, m.markers, name)
+    for other in (b, c):
+        if not (_same_array(a.rotations, other.rotations) and _same_array(a.translations, other.translations)):
+            _fail(est, name, "two runs on the same input differ")
+
+
+# -------------------------------------------------------------- prefilters ----
+def _apply(pf: Prefilter, markers: MarkerTrajectories, check: str) -> MarkerTrajectories:
+    before = markers.positions.copy()
+    try:
+        out = pf.apply(markers)
+    except Exception as exc:
+        _fail(pf, check, f"apply() raised {type(exc).__name__}: {exc}")
+        raise
+    if not _same_array(before, markers.positions):
+        _fail(pf, check, "apply() modified its input positions")
+    if not isinstance(out, MarkerTrajectories):
+        _fail(pf, check, f"apply() returned {type(out).__name__}, not MarkerTrajectories")
+    if (
+        out.positions.shape != markers.positions.shape
+        or out.names != markers.names
+        or out.rate != markers.rate
+        or out.units != markers.units
+        or out.start_s != markers.start_s
+    ):
+        _fail(pf, check, "output shape, names, rate, units or start differ from the input")
+    return out
+
+
+def check_prefilter_output(pf: Component) -> None:
+    """Same shape, names, rate, units; finite output for finite input; constants pass unchanged."""
+    assert isinstance(pf, Prefilter)
+    name = "check_prefilter_output"
+    m = make_motion(600, 5, seed=81, artefact_mm=3.0, noise_mm=0.2)
+    out = _apply(pf, m.markers, name)
+    if not np.isfinite(out.positions).all():
+        _fail(pf, name, "NaN in the output of a gap-free input")
+    const = m.markers.with_positions(np.broadcast_to(m.markers.positions[0], m.markers.positions.shape))
+    oc = _apply(pf, const, name)
+    dev = float(np.abs(oc.positions - const.positions).max())
+    if dev > 1e-6:
+        _fail(pf, name, f"a constant input moved by {dev:.3e} {const.units}")
+
+
+def check_prefilter_equivariance(pf: Component) -> None:
+    """A global translation (and, if declared linear, rotation) of the input moves the output alike."""
+    assert isinstance(pf, Prefilter)
+    name = "check_prefilter_equivariance"
+    m = make_motion(600, 4, seed=91, artefact_mm=3.0, noise_mm=0.2)
+    a = _apply(pf, m.markers, name).positions
+    c = np.array([250.0, -1300.0, 40.0])
+    b = _apply(pf, m.markers.with_positions(m.markers.positions + c), name).positions
+    err = float(np.abs(b - (a + c)).max())
+    if err > 1e-6:
+        _fail(pf, name, f"translating the input by {c.tolist()} moved the output {err:.3e} mm differently")
+    if getattr(type(pf), "rotation_equivariant", True):
+        G = random_rotation(np.random.default_rng(9))
+        b = _apply(pf, m.markers.with_positions(m.markers.positions @ G.T), name).positions
+        err = float(np.abs(b - a @ G.T).max())
+        if err > 1e-6:
+            _fail(pf, name, f"rotating the input changed the output by {err:.3e} mm (set rotation_equivariant=False if intended)")
+
+
+def check_prefilter_gaps(pf: Component) -> None:
+    """NaN gaps never poison a channel or another marker, and stay NaN unless declared filled."""
+    assert isinstance(pf, Prefilter)
+    name = "check_prefilter_gaps"
+    m = make_motion(1200, 4, seed=101, artefact_mm=3.0, noise_mm=0.2)
+    x = m.markers.positions.copy()
+    x[300:305, 0] = np.nan  # short gap
+    x[600:840, 1] = np.nan  # 2 s gap
+    gapped = m.markers.with_positions(x)
+    out = _apply(pf, gapped, name).positions
+    clean = _apply(pf, m.markers, name).positions
+    fin_in = np.isfinite(x).all(axis=2)
+    fin_out = np.isfinite(out).all(axis=2)
+    if not type(pf).fills_gaps and (fin_out & ~fin_in).any():
+        _fail(pf, name, "filled missing samples but declares fills_gaps=False")
+    for i in (0, 1):
+        kept = (fin_out & fin_in)[:, i].sum() / fin_in[:, i].sum()
+        if kept < 0.8:
+            _fail(pf, name, f"a gap in marker {gapped.names[i]} made {100 * (1 - kept):.0f}% of its samples NaN")
+    if type(pf).channel_independent:
+        d = np.abs(out[:, 2:] - clean[:, 2:])
+        if not np.isfinite(d).all() or d.max() > 1e-9:
+            _fail(pf, name, "a gap in one marker changed the output of another marker")
+    # markers with a gap: far from it, the output equals the gap-free output
+    far = np.ones(1200, bool)
+    far[200:940] = False
+    if type(pf).channel_independent and np.abs(out[far, :2] - clean[far, :2]).max() > 1e-3:
+        _fail(pf, name, "a gap changed the output far (> 0.8 s) away from it")
+
+
+def check_prefilter_units(pf: Component) -> None:
+    """Filtering in m equals filtering in mm then converting (when the plugin is unit-invariant)."""
+    assert isinstance(pf, Prefilter)
+    if not pf.unit_invariant:
+        return
+    name = "check_prefilter_units"
+    m = make_motion(600, 4, seed=111, artefact_mm=3.0, noise_mm=0.2)
+    a = _apply(pf, m.markers, name).positions
+    b = _apply(pf, m.markers.to_units("m"), name).positions
+    err = float(np.nanmax(np.abs(b * 1000 - a)))
+    if err > 1e-6:
+        _fail(pf, name, f"filtering in m differs by {err:.3e} mm from filtering in mm")
+
+
+def check_prefilter_deterministic(pf: Component) -> None:
+    """Two calls on the same input give identical output."""
+    assert isinstance(pf, Prefilter)
+    name = "check_prefilter_deterministic"
+    m = make_motion(400, 4, seed=121, artefact_mm=3.0, noise_mm=0.2)
+    a = _apply(pf, m.markers, name).positions
+    b = _apply(copy.deepcopy(pf), m.markers, name).positions
+    if not _same_array(a, b):
+        _fail(pf, name, "two runs on the same input differ")
+
+
+# ---------------------------------------------------------------- datasets ----
+def check_dataset_trials(ds: Component) -> None:
+    """trials() yields Trials with unique names, valid clusters and truth, identically each time."""
+    assert isinstance(ds, Dataset)
+    name = "check_dataset_trials"
+    first = list(ds.trials())
+    if not first:
+        _fail(ds, name, "trials() yielded nothing")
+    names = [t.name for t in first]
+    if len(set(names)) != len(names):
+        _fail(ds, name, f"trial names are not unique: {names}")
+    for t in first:
+        if not isinstance(t, Trial):
+            _fail(ds, name, f"trials() yielded {type(t).__name__}, not Trial")
+        if not t.clusters:
+            _fail(ds, name, f"trial {t.name!r} defines no cluster")
+    second = list(ds.trials())
+    if [t.name for t in second] != names or not all(
+        _same_array(a.markers.positions, b.markers.positions) for a, b in zip(first, second)
+    ):
+        _fail(ds, name, "two calls of trials() differ")
+
+
+_CHECKS: dict[type, list[Check]] = {
+    PoseEstimator: [
+        check_params,
+        check_estimator_output,
+        check_estimator_rigid_recovery,
+        check_estimator_global_invariance,
+        check_estimator_marker_order,
+        check_estimator_units,
+        check_estimator_gaps,
+        check_estimator_bad_input,
+        check_estimator_deterministic,
+    ],
+    Prefilter: [
+        check_params,
+        check_prefilter_output,
+        check_prefilter_equivariance,
+        check_prefilter_gaps,
+        check_prefilter_units,
+        check_prefilter_deterministic,
+    ],
+    Dataset: [check_params, check_dataset_trials],
+}
+
+
+def plugin_checks(plugin: Component) -> Iterator[Check]:
+    """The checks that apply to ``plugin`` (an instance of a plugin class)."""
+    for base, checks in _CHECKS.items():
+        if isinstance(plugin, base):
+            yield from checks
+            return
+    raise TypeError(f"{plugin!r} is not a segpose Prefilter, PoseEstimator or Dataset")
+
+
+def check_plugin(plugin: Component) -> None:
+    """Run every applicable check on ``plugin``; the first failure raises :class:`ConformanceError`."""
+    for check in plugin_checks(plugin):
+        check(plugin)
