@@ -129,7 +129,9 @@ class Component:
         }
         if not shown:
             return self.name
-        return f"{self.name}[" + ",".join(f"{k}={format_value(shown[k])}" for k in sorted(shown)) + "]"
+        return (
+            f"{self.name}[" + ",".join(f"{k}={format_value(shown[k])}" for k in sorted(shown)) + "]"
+        )
 
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
@@ -159,11 +161,15 @@ class Prefilter(Component, ABC):
     ``channel_independent``
         True if each coordinate channel is filtered on its own, so a gap in one
         marker cannot change another marker's output.
+    ``rotation_equivariant``
+        True if rotating the input rotates the output alike (any filter that
+        applies one linear filter to x, y and z); False for e.g. a median.
     """
 
     kind: ClassVar[str] = "prefilter"
     fills_gaps: ClassVar[bool] = False
     channel_independent: ClassVar[bool] = True
+    rotation_equivariant: ClassVar[bool] = True
 
     @abstractmethod
     def apply(self, markers: MarkerTrajectories) -> MarkerTrajectories:

@@ -47,7 +47,9 @@ def unit_scale(from_units: str, to_units: str) -> float:
 def _check_rate(rate: float, source: str | None) -> float:
     rate = float(rate)
     if not np.isfinite(rate) or rate <= 0:
-        raise DataError(f"sampling rate must be a positive number of Hz, got {rate!r}", source=source)
+        raise DataError(
+            f"sampling rate must be a positive number of Hz, got {rate!r}", source=source
+        )
     return rate
 
 
@@ -78,7 +80,7 @@ class MarkerTrajectories:
     """
 
     positions: NDArray[np.float64]
-    names: tuple[str, ...]
+    names: Sequence[str]
     rate: float
     units: str = "mm"
     start_s: float = 0.0
@@ -108,7 +110,9 @@ class MarkerTrajectories:
             )
         if np.isinf(pos).any():
             t, i, _ = np.argwhere(np.isinf(pos))[0]
-            raise DataError("infinite coordinate", source=self.source, marker=names[i], frame=int(t))
+            raise DataError(
+                "infinite coordinate", source=self.source, marker=names[i], frame=int(t)
+            )
         object.__setattr__(self, "positions", pos)
         object.__setattr__(self, "names", names)
         object.__setattr__(self, "rate", _check_rate(self.rate, self.source))
@@ -133,7 +137,7 @@ class MarkerTrajectories:
     @property
     def visible(self) -> NDArray[np.bool_]:
         """True where a marker has all three coordinates, shape (T, n)."""
-        return np.isfinite(self.positions).all(axis=2)
+        return np.asarray(np.isfinite(self.positions).all(axis=2))
 
     # -- derived objects -----------------------------------------------------
     def index(self, name: str) -> int:
@@ -270,9 +274,10 @@ class PoseSeries:
     @property
     def valid(self) -> NDArray[np.bool_]:
         """True where the pose is defined (finite rotation and translation), shape (T,)."""
-        return np.isfinite(self.rotations).all(axis=(1, 2)) & np.isfinite(self.translations).all(
+        ok = np.isfinite(self.rotations).all(axis=(1, 2)) & np.isfinite(self.translations).all(
             axis=1
         )
+        return np.asarray(ok)
 
     def transform(self, points: ArrayLike) -> NDArray[np.float64]:
         """Apply each frame's pose to ``points`` (shape (n, 3)) → shape (T, n, 3)."""

@@ -63,7 +63,7 @@ def fit_rigid(
     pc = np.where(ok[..., None], ps - cp[:, None, :], 0.0)
     # Cross-covariance H = Σ w p xᵀ; R = V diag(1,1,det) Uᵀ with H = U S Vᵀ.
     H = np.einsum("tn,tni,tnj->tij", wm, pc, xc)
-    U, S, Vt = np.linalg.svd(H)
+    U, _, Vt = np.linalg.svd(H)
     d = np.sign(np.linalg.det(np.einsum("tji,tkj->tik", Vt, U)))
     d = np.where(d == 0, 1.0, d)
     D = np.zeros((T, 3, 3))

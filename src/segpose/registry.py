@@ -131,7 +131,7 @@ class Registry:
         Used by :meth:`load_entry_points`, and by tests or notebooks to add a
         plugin that is not installed.
         """
-        origin = origin or getattr(module, "__name__", repr(module))
+        origin = str(origin or getattr(module, "__name__", repr(module)))
         if self.pm.is_registered(module):
             return
         try:
@@ -148,7 +148,8 @@ class Registry:
             )
             return
         impls = {
-            kind: getattr(self.pm.hook, hook).get_hookimpls() for kind, hook in _HOOK_OF_KIND.items()
+            kind: getattr(self.pm.hook, hook).get_hookimpls()
+            for kind, hook in _HOOK_OF_KIND.items()
         }
         for kind, hook in _HOOK_OF_KIND.items():
             for impl in impls[kind]:

@@ -104,7 +104,11 @@ def check_estimator_output(est: Component) -> None:
     orth = np.abs(R @ np.swapaxes(R, 1, 2) - np.eye(3)).max() if len(R) else 0.0
     det = np.abs(np.linalg.det(R) - 1).max() if len(R) else 0.0
     if orth > 1e-9 or det > 1e-9:
-        _fail(est, "check_estimator_output", f"rotations not proper (|RRᵀ-I|={orth:.2e}, |det-1|={det:.2e})")
+        _fail(
+            est,
+            "check_estimator_output",
+            f"rotations not proper (|RRᵀ-I|={orth:.2e}, |det-1|={det:.2e})",
+        )
 
 
 def check_estimator_rigid_recovery(est: Component) -> None:
@@ -115,12 +119,20 @@ def check_estimator_rigid_recovery(est: Component) -> None:
         m = make_motion(150, n, seed=3 + n)
         pose = _estimate(est, m.markers, name)
         if not pose.valid.all():
-            _fail(est, name, f"{int((~pose.valid).sum())} NaN poses on a complete {n}-marker rigid cluster")
+            _fail(
+                est,
+                name,
+                f"{int((~pose.valid).sum())} NaN poses on a complete {n}-marker rigid cluster",
+            )
         Rr, tr = _relative_motion(pose)
         Rt = m.rotations @ m.rotations[0].T
         err = float(rotation_distance(Rr, Rt).max())
         if err > RIGID_TOL_RAD:
-            _fail(est, name, f"rotation error {err:.3e} rad with {n} markers (tolerance {RIGID_TOL_RAD})")
+            _fail(
+                est,
+                name,
+                f"rotation error {err:.3e} rad with {n} markers (tolerance {RIGID_TOL_RAD})",
+            )
         x = m.markers.positions
         pred = np.einsum("tij,nj->tni", Rr, x[0]) + tr[:, None, :]
         perr = float(np.abs(pred - x).max())
@@ -210,11 +222,19 @@ def check_estimator_gaps(est: Component) -> None:
     visible = gapped.visible.sum(axis=1)
     must_nan = visible < 3
     if pose.valid[must_nan].any():
-        _fail(est, name, f"frames {np.flatnonzero(must_nan & pose.valid).tolist()} have < 3 markers but a pose")
+        _fail(
+            est,
+            name,
+            f"frames {np.flatnonzero(must_nan & pose.valid).tolist()} have < 3 markers but a pose",
+        )
     partial = (visible >= 3) & (visible < 6)
     complete = visible == 6
     if not pose.valid[complete].all():
-        _fail(est, name, f"complete frames {np.flatnonzero(complete & ~pose.valid).tolist()[:10]} got NaN")
+        _fail(
+            est,
+            name,
+            f"complete frames {np.flatnonzero(complete & ~pose.valid).tolist()[:10]} got NaN",
+        )
     if type(est).uses_partial_frames:
         if not pose.valid[partial].all():
             _fail(
@@ -253,7 +273,9 @@ def check_estimator_bad_input(est: Component) -> None:
         except DataError:
             continue
         except Exception as exc:
-            _fail(est, name, f"{what} raised {type(exc).__name__}: {exc}, expected segpose DataError")
+            _fail(
+                est, name, f"{what} raised {type(exc).__name__}: {exc}, expected segpose DataError"
+            )
         _fail(est, name, f"{what} did not raise DataError")
 
 
@@ -266,7 +288,10 @@ def check_estimator_deterministic(est: Component) -> None:
     b = _estimate(copy.deepcopy(est), m.markers, name)
     c = _estimate(est, m.markers, name)
     for other in (b, c):
-        if not (_same_array(a.rotations, other.rotations) and _same_array(a.translations, other.translations)):
+        if not (
+            _same_array(a.rotations, other.rotations)
+            and _same_array(a.translations, other.translations)
+        ):
             _fail(est, name, "two runs on the same input differ")
 
 
@@ -301,7 +326,9 @@ def check_prefilter_output(pf: Component) -> None:
     out = _apply(pf, m.markers, name)
     if not np.isfinite(out.positions).all():
         _fail(pf, name, "NaN in the output of a gap-free input")
-    const = m.markers.with_positions(np.broadcast_to(m.markers.positions[0], m.markers.positions.shape))
+    const = m.markers.with_positions(
+        np.broadcast_to(m.markers.positions[0], m.markers.positions.shape)
+    )
     oc = _apply(pf, const, name)
     dev = float(np.abs(oc.positions - const.positions).max())
     if dev > 1e-6:
@@ -318,13 +345,21 @@ def check_prefilter_equivariance(pf: Component) -> None:
     b = _apply(pf, m.markers.with_positions(m.markers.positions + c), name).positions
     err = float(np.abs(b - (a + c)).max())
     if err > 1e-6:
-        _fail(pf, name, f"translating the input by {c.tolist()} moved the output {err:.3e} mm differently")
-    if getattr(type(pf), "rotation_equivariant", True):
+        _fail(
+            pf,
+            name,
+            f"translating the input by {c.tolist()} moved the output {err:.3e} mm differently",
+        )
+    if type(pf).rotation_equivariant:
         G = random_rotation(np.random.default_rng(9))
         b = _apply(pf, m.markers.with_positions(m.markers.positions @ G.T), name).positions
         err = float(np.abs(b - a @ G.T).max())
         if err > 1e-6:
-            _fail(pf, name, f"rotating the input changed the output by {err:.3e} mm (set rotation_equivariant=False if intended)")
+            _fail(
+                pf,
+                name,
+                f"rotating the input changed the output by {err:.3e} mm (set rotation_equivariant=False if intended)",
+            )
 
 
 def check_prefilter_gaps(pf: Component) -> None:
@@ -338,14 +373,18 @@ def check_prefilter_gaps(pf: Component) -> None:
     gapped = m.markers.with_positions(x)
     out = _apply(pf, gapped, name).positions
     clean = _apply(pf, m.markers, name).positions
-    fin_in = np.isfinite(x).all(axis=2)
-    fin_out = np.isfinite(out).all(axis=2)
+    fin_in = np.asarray(np.isfinite(x).all(axis=2))
+    fin_out = np.asarray(np.isfinite(out).all(axis=2))
     if not type(pf).fills_gaps and (fin_out & ~fin_in).any():
         _fail(pf, name, "filled missing samples but declares fills_gaps=False")
     for i in (0, 1):
         kept = (fin_out & fin_in)[:, i].sum() / fin_in[:, i].sum()
         if kept < 0.8:
-            _fail(pf, name, f"a gap in marker {gapped.names[i]} made {100 * (1 - kept):.0f}% of its samples NaN")
+            _fail(
+                pf,
+                name,
+                f"a gap in marker {gapped.names[i]} made {100 * (1 - kept):.0f}% of its samples NaN",
+            )
     if type(pf).channel_independent:
         d = np.abs(out[:, 2:] - clean[:, 2:])
         if not np.isfinite(d).all() or d.max() > 1e-9:

@@ -81,7 +81,9 @@ def make_motion(
     t = np.arange(n_frames) / rate
     f1, f2 = 0.7 + 0.2 * rng.random(), 1.1 + 0.3 * rng.random()
     a1 = axis_angle_matrix(rng.standard_normal(3), amplitude_rad * np.sin(2 * np.pi * f1 * t))
-    a2 = axis_angle_matrix(rng.standard_normal(3), 0.5 * amplitude_rad * np.sin(2 * np.pi * f2 * t + 1))
+    a2 = axis_angle_matrix(
+        rng.standard_normal(3), 0.5 * amplitude_rad * np.sin(2 * np.pi * f2 * t + 1)
+    )
     R0 = axis_angle_matrix(rng.standard_normal(3), rng.uniform(0, np.pi))
     R = a1 @ a2 @ R0
     d = np.stack(

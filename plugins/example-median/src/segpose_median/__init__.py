@@ -38,7 +38,7 @@ class MedianPrefilter(Prefilter):
     def apply(self, markers: MarkerTrajectories) -> MarkerTrajectories:
         """Filter every gap-free run of every coordinate."""
         self.validate()
-        width = max(1, int(round(self.window_s * markers.rate)) // 2 * 2 + 1)
+        width = max(1, round(self.window_s * markers.rate) // 2 * 2 + 1)
         x = markers.positions
         out = np.full(x.shape, np.nan)
         ok = np.isfinite(x).all(axis=2)
