@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from segpose.geometry import (
@@ -69,3 +71,23 @@ def test_rotation_angle_and_axis_angle_against_scipy() -> None:
     np.testing.assert_allclose(
         Q @ np.swapaxes(Q, 1, 2), np.broadcast_to(np.eye(3), Q.shape), atol=1e-12
     )
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    n=st.integers(3, 12),
+    scale=st.sampled_from([1e-3, 1.0, 1e3]),
+)
+def test_fit_rigid_recovers_any_rigid_motion(seed: int, n: int, scale: float) -> None:
+    rng = np.random.default_rng(seed)
+    ref = rng.normal(size=(n, 3)) * 50 * scale
+    if np.linalg.svd(ref - ref.mean(0), compute_uv=False)[1] < 1e-3 * 50 * scale:
+        return  # (near-)collinear draw: no unique rotation
+    Rt = random_rotation(rng, 5)
+    dt = rng.normal(size=(5, 3)) * 1000 * scale
+    x = np.einsum("tij,nj->tni", Rt, ref) + dt[:, None]
+    R, d, rms = fit_rigid(ref, x)
+    assert rotation_distance(R, Rt).max() < 1e-9
+    np.testing.assert_allclose(d, dt, atol=1e-9 * 1000 * scale)
+    assert np.all(rms < 1e-9 * 100 * scale)

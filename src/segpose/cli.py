@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import sys
+import warnings
 from typing import Any
 
 import click
@@ -37,7 +38,9 @@ def main() -> None:
 @click.option("--kind", type=click.Choice(["prefilter", "estimator", "dataset"]), default=None)
 def plugins_cmd(as_json: bool, kind: str | None) -> None:
     """List installed plugins: kind, name, version, origin and parameters."""
-    reg = get_registry()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # load failures are listed below, once
+        reg = get_registry()
     rows = [i.describe() for i in reg.all() if kind is None or i.kind == kind]
     conflicts = [f"{k}/{n}" for (k, n) in reg.conflicts()]
     if as_json:

@@ -139,15 +139,17 @@ class Rig:
     @property
     def f_pendulum_hz(self) -> float:
         """Small-angle natural frequency of the pendulum (slider at rest), Hz."""
-        return float(np.sqrt(G * (self.M * self.l_c + self.m * self.r_eq) / self.I_total) / (2 * np.pi))
+        return float(
+            np.sqrt(G * (self.M * self.l_c + self.m * self.r_eq) / self.I_total) / (2 * np.pi)
+        )
 
     def rhs(self, _t: float, y: NDArray[np.float64]) -> NDArray[np.float64]:
         """Time derivative of the state ``y = (θ, r, θ̇, ṙ)`` (the equations in the module doc)."""
         th, r, w, v = y
         M, m = self.M, self.m
-        th_dd = (-(M * self.l_c + m * r) * G * np.sin(th) - 2 * m * r * v * w - self.c_theta * w) / (
-            self.J + m * r * r
-        )
+        th_dd = (
+            -(M * self.l_c + m * r) * G * np.sin(th) - 2 * m * r * v * w - self.c_theta * w
+        ) / (self.J + m * r * r)
         r_dd = r * w * w + G * np.cos(th) - self.k / m * (r - self.r_s) - self.c_r / m * v
         return np.array([w, v, th_dd, r_dd])
 
@@ -155,7 +157,9 @@ class Rig:
         """Total mechanical energy (J) of states ``y`` with shape (4, T)."""
         th, r, w, v = y
         kinetic = 0.5 * (self.J + self.m * r**2) * w**2 + 0.5 * self.m * v**2
-        potential = -(self.M * self.l_c + self.m * r) * G * np.cos(th) + 0.5 * self.k * (r - self.r_s) ** 2
+        potential = (
+            -(self.M * self.l_c + self.m * r) * G * np.cos(th) + 0.5 * self.k * (r - self.r_s) ** 2
+        )
         return kinetic + potential
 
     @property
@@ -239,7 +243,12 @@ def marker_positions(
 
 
 def occlusion_mask(
-    rng: np.random.Generator, n_frames: int, n_markers: int, rate_per_s: float, length: int, fs: float
+    rng: np.random.Generator,
+    n_frames: int,
+    n_markers: int,
+    rate_per_s: float,
+    length: int,
+    fs: float,
 ) -> NDArray[np.bool_]:
     """Marker dropouts: per marker, Poisson(rate × duration) gaps of ``length`` frames.
 

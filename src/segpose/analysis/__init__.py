@@ -1,0 +1,83 @@
+"""The paper's measures and statistics (Senesh & Wolf 2009, sections 3.1 and 3.3).
+
+One estimated angle against its truth::
+
+    from segpose.analysis import compare_angle
+    cmp = compare_angle(time_s, true_deg, est_deg)          # periods="centred" (eq. 8)
+    cmp.summary["rms_deg"], cmp.summary["s_max_hz"]          # eq. 10 dispersion of maxima
+    cmp.apexes                                               # one row per true apex, E% (eq. 9)
+
+Two methods on the same apexes or trials::
+
+    f_test_dispersion(s_a, n_a, s_b, n_b, confidence=0.99)
+    paired_t_test(e_a, e_b); wilcoxon_test(e_a, e_b); correct_pvalues(p, "holm")
+    pool_trials(per_trial, ["rms_deg"], by=["prefilter", "estimator"])
+
+Every choice about the paper's ambiguities is stated in docs/analysis.md.
+"""
+
+from __future__ import annotations
+
+from .apexes import (
+    PERIOD_READINGS,
+    ApexSet,
+    detect_apexes,
+    find_apexes,
+    instantaneous_frequency,
+    pair_nearest,
+    refine_extrema,
+)
+from .compare import APEX_COLUMNS, AngleComparison, compare_angle
+from .measures import (
+    backbone,
+    band_edge_hz,
+    dispersion,
+    e_pct,
+    error_stats,
+    hf_power_ratio,
+    lag_correlation,
+    lag_seconds,
+)
+from .pose import pose_errors
+from .sampling import dominant_frequency, fill_gaps, sampling_interval
+from .stats import (
+    PVALUE_METHODS,
+    correct_pvalues,
+    f_test_dispersion,
+    paired_t_test,
+    pool_dispersions,
+    pool_trials,
+    wilcoxon_test,
+)
+
+__all__ = [
+    "APEX_COLUMNS",
+    "PERIOD_READINGS",
+    "PVALUE_METHODS",
+    "AngleComparison",
+    "ApexSet",
+    "backbone",
+    "band_edge_hz",
+    "compare_angle",
+    "correct_pvalues",
+    "detect_apexes",
+    "dispersion",
+    "dominant_frequency",
+    "e_pct",
+    "error_stats",
+    "f_test_dispersion",
+    "fill_gaps",
+    "find_apexes",
+    "hf_power_ratio",
+    "instantaneous_frequency",
+    "lag_correlation",
+    "lag_seconds",
+    "pair_nearest",
+    "paired_t_test",
+    "pool_dispersions",
+    "pool_trials",
+    "pose_errors",
+    "refine_extrema",
+    "sampling_interval",
+    "wilcoxon_test",
+]

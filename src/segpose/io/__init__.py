@@ -1,0 +1,186 @@
+"""Reading and writing motion-capture files: C3D, TRC, CSV, and the ISB STA MAT files.
+
+:func:`read_trial` dispatches on the extension (``.c3d``, ``.trc``, ``.csv``,
+``.mat``) and returns a :class:`~segpose.data.Trial`; :func:`write_trc` and
+:func:`write_c3d` export markers (and :func:`write_truth_csv` a truth) so that other tools (OpenSim, Vicon, Mokka)
+read them back. Every user mistake (missing file, corrupt data, unknown unit,
+absent marker or channel, no usable frame) raises one
+:class:`~segpose.errors.DataError` that names the file and the problem.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from numpy.typing import ArrayLike
+
+from ..data import MarkerTrajectories, Trial, Truth
+from ..errors import DataError
+from ._common import as_axis, existing_file, resolve_clusters
+from .c3d import read_c3d, read_c3d_analogs, write_c3d
+from .csv import read_csv
+from .sta import read_sta
+from .trc import read_trc, write_trc
+from .truth import read_truth, write_truth_csv
+
+READERS = {".c3d": "C3D", ".trc": "TRC", ".csv": "CSV", ".mat": "STA MAT"}
+
+
+def read_markers(
+    path: str | Path,
+    *,
+    units: str | None = None,
+    zero_is_missing: bool = True,
+    rate: float | None = None,
+) -> MarkerTrajectories:
+    """Marker trajectories of a ``.c3d``, ``.trc`` or ``.csv`` file (units as in the file).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    units : str, optional
+        Override the file's length unit.
+    zero_is_missing : bool
+        C3D only: a marker at exactly (0, 0, 0) is missing.
+    rate : float, optional
+        CSV only: sampling rate in Hz (else from the file).
+    """
+    p = existing_file(path)
+    ext = p.suffix.lower()
+    if ext == ".c3d":
+        return read_c3d(p, units=units, zero_is_missing=zero_is_missing)
+    if ext == ".trc":
+        return read_trc(p, units=units)
+    if ext == ".csv":
+        return read_csv(p, units=units, rate=rate)
+    raise DataError(f"unknown file type {ext!r}; segpose reads {', '.join(READERS)}", source=str(p))
+
+
+def read_trial(
+    path: str | Path,
+    *,
+    clusters: Mapping[str, Sequence[str] | str] | None = None,
+    truth: str | Path | None = None,
+    truth_channel: str | None = None,
+    truth_scale: float = 1.0,
+    angle_axis: ArrayLike | None = None,
+    units: str | None = None,
+    zero_is_missing: bool = True,
+    rate: float | None = None,
+    name: str | None = None,
+) -> Trial:
+    """Read one recording into a :class:`~segpose.data.Trial`.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.c3d``, ``.trc``, ``.csv`` (markers) or ``.mat`` (ISB STA data: the
+        file's single subject/trial, with its segments as clusters and truth poses).
+    clusters : mapping, optional
+        Cluster name → marker names or glob patterns (``{"thigh": ["RF0*"]}``).
+        Default: one cluster ``"all"`` with every marker (STA: one per segment).
+    truth : str or Path, optional
+        A truth CSV (angle and/or pose columns, see :mod:`segpose.io.truth`) or a
+        C3D file whose analog ``truth_channel`` is the angle.
+    truth_channel : str, optional
+        C3D: the analog channel holding the truth angle (read from ``truth``, or
+        from ``path`` itself when ``truth`` is None); CSV: the angle column.
+    truth_scale : float
+        Degrees per analog unit of ``truth_channel``.
+    angle_axis : array_like (3,), optional
+        Lab axis of the truth angle.
+    units : str, optional
+        Override the file's length unit (the trial stays in the file's units).
+    zero_is_missing : bool
+        C3D: a marker at exactly (0, 0, 0) is missing (default True).
+    rate : float, optional
+        Sampling rate in Hz for files that lack it (CSV without time; STA).
+    name : str, optional
+        Trial name (default: the file stem).
+
+    Raises
+    ------
+    DataError
+        Missing or unreadable file, unknown unit, cluster naming an absent
+        marker, absent truth channel, or no usable frame.
+    """
+    p = existing_file(path)
+    src = str(p)
+    if p.suffix.lower() == ".mat":
+        trials = read_sta(p, rate=rate)
+        if not trials:
+            raise DataError(
+                "no usable trial: no segment has both skin markers and a bone pose (gRa/gta)",
+                source=src,
+            )
+        if len(trials) != 1:
+            raise DataError(
+                f"{len(trials)} usable trials in this STA file; use segpose.dataset('sta', path=...)",
+                source=src,
+            )
+        trial = trials[0]
+        if clusters is not None:
+            trial = Trial(
+                trial.markers,
+                resolve_clusters(clusters, trial.markers.names, src),
+                trial.truth,
+                trial.name,
+                trial.metadata,
+            )
+        return (
+            trial
+            if name is None
+            else Trial(trial.markers, trial.clusters, trial.truth, name, trial.metadata)
+        )
+    markers = read_markers(p, units=units, zero_is_missing=zero_is_missing, rate=rate)
+    if not markers.visible.any():
+        raise DataError("no usable frame: every marker is missing in every frame", source=src)
+    cl = resolve_clusters(clusters, markers.names, src)
+    if clusters is not None:
+        for cname, members in cl.items():
+            vis = markers.select(members).visible.sum(axis=1)
+            if len(members) >= 3 and not (vis >= 3).any():
+                raise DataError(
+                    f"no usable frame for cluster {cname!r}: never 3 of its markers visible together",
+                    source=src,
+                )
+    if truth is not None:
+        t = read_truth(
+            truth, markers, channel=truth_channel, scale=truth_scale, angle_axis=angle_axis
+        )
+    elif truth_channel is not None:
+        if p.suffix.lower() != ".c3d":
+            raise DataError(
+                "truth_channel without truth= needs a C3D file with analog channels", source=src
+            )
+        t = read_truth(p, markers, channel=truth_channel, scale=truth_scale, angle_axis=angle_axis)
+    else:
+        t = Truth(angle_axis=as_axis(angle_axis, src))
+    metadata: dict[str, Any] = {
+        "source": src,
+        "format": READERS[p.suffix.lower()],
+        "units": markers.units,
+        "rate_hz": markers.rate,
+        "missing_samples": int((~markers.visible).sum()),
+    }
+    if truth is not None:
+        metadata["truth_source"] = str(truth)
+    return Trial(markers, cl, t, p.stem if name is None else name, metadata)
+
+
+__all__ = [
+    "read_c3d",
+    "read_c3d_analogs",
+    "read_csv",
+    "read_markers",
+    "read_sta",
+    "read_trc",
+    "read_trial",
+    "read_truth",
+    "write_c3d",
+    "write_trc",
+    "write_truth_csv",
+]

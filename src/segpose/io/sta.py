@@ -1,0 +1,294 @@
+"""ISB soft-tissue-artefact open data (Cereatti et al. 2017, doi:10.1016/j.jbiomech.2017.02.004).
+
+MAT layout (``scipy.io.loadmat(..., squeeze_me=True, struct_as_record=False)``)::
+
+    dataSample_<LAB>_<task>.info                       lab, task, sampling frequency …
+    dataSample_<LAB>_<task>.subjNN.trialMM.<segment>.mrk.Mxx   (N, 3) skin markers in the bone frame, mm
+                                                  .gRa     (N, 9) bone-to-lab rotation
+                                                  .gta     (N, 3) bone origin in the lab, mm
+
+Global markers are ``p = R m + t`` with ``R = gRa[i].reshape(3, 3)`` read
+**row-major**. The files do not document the order; :func:`gra_layout_check`
+verifies it from the data: both readings give proper rotations (Rᵀ is a
+rotation too), so the discriminating test is joint consistency — with the
+right reading some point (the joint centre) stays almost fixed in both
+segments across a knee or shoulder motion (:func:`joint_spread`).
+
+Users of these data must cite Cereatti et al. (2017).
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..data import MarkerTrajectories, PoseSeries, Trial, Truth
+from ..errors import DataError
+from ._common import existing_file
+
+CITATION = (
+    "Cereatti A. et al. (2017) Standardization proposal of soft tissue artefact description "
+    "for data sharing in human motion measurements. J Biomech. doi:10.1016/j.jbiomech.2017.02.004"
+)
+_HZ = re.compile(r"(\d+(?:\.\d+)?)\s*(?:hz|fps)", re.IGNORECASE)
+
+
+def _fields(obj: Any) -> list[str]:
+    return list(getattr(obj, "_fieldnames", []) or [])
+
+
+def _info_text(info: Any, *keys: str) -> str:
+    for name in _fields(info):
+        if name.lower() in keys:
+            return str(getattr(info, name))
+    return ""
+
+
+def sampling_rate(info: Any) -> float | None:
+    """Rate of the MAT rows, Hz, from the ``info`` text.
+
+    The last "<n> Hz" of ``sampling_frequency`` (e.g. "60 Hz downsample to
+    30Hz" → 30); if the reference-data text names a lower rate ("fluoroscopy at
+    30Hz"), that one, because each row is a reference (bone-pose) frame.
+    """
+    hz = [float(v) for v in _HZ.findall(_info_text(info, "sampling_frequency"))]
+    ref = [
+        float(v) for v in _HZ.findall(_info_text(info, "reference_data_source", "reference_data"))
+    ]
+    rates = hz[-1:] + ref
+    return min(rates) if rates else None
+
+
+def rotations_from_gra(gra: NDArray, layout: str = "row") -> NDArray[np.float64]:
+    """(N, 9) → (N, 3, 3) rotations; ``layout`` "row" (C order) or "column" (Fortran order)."""
+    R = np.asarray(gra, dtype=np.float64).reshape(-1, 3, 3)
+    return R if layout == "row" else np.swapaxes(R, 1, 2)
+
+
+def proper_rotation_error(R: NDArray) -> float:
+    """max |RRᵀ − I| and |det R − 1| over the finite frames (0 if none)."""
+    ok = np.isfinite(R).all(axis=(1, 2))
+    if not ok.any():
+        return 0.0
+    Rk = R[ok]
+    orth = np.abs(Rk @ np.swapaxes(Rk, 1, 2) - np.eye(3)).max()
+    return float(max(orth, np.abs(np.linalg.det(Rk) - 1).max()))
+
+
+def joint_spread(R_p: NDArray, t_p: NDArray, R_d: NDArray, t_d: NDArray) -> float:
+    """Joint-consistency residual of two segments' poses (SCoRE, Ehrig et al. 2006), mm.
+
+    Finds the point fixed in both segments that moves least between them — the
+    joint centre, ``c_p`` in the proximal and ``c_d`` in the distal frame, by
+    linear least squares of ``R_p c_p + t_p = R_d c_d + t_d`` over the frames —
+    and returns the RMS distance between its two images. A real knee or
+    shoulder gives a few mm to a few cm (the joint is not a perfect ball and
+    the poses carry errors); a wrong reading of the rotations gives much more.
+    """
+    ok = np.isfinite(R_p).all(axis=(1, 2)) & np.isfinite(R_d).all(axis=(1, 2))
+    ok &= np.isfinite(t_p).all(axis=1) & np.isfinite(t_d).all(axis=1)
+    if ok.sum() < 3:
+        return float("nan")
+    A = np.concatenate([R_p[ok], -R_d[ok]], axis=2).reshape(-1, 6)
+    rhs = (t_d[ok] - t_p[ok]).reshape(-1)
+    c, *_ = np.linalg.lstsq(A, rhs, rcond=None)
+    resid = (A @ c - rhs).reshape(-1, 3)
+    return float(np.sqrt((resid**2).sum(axis=1).mean()))
+
+
+def gra_layout_check(segments: dict[str, tuple[NDArray, NDArray]]) -> dict[str, Any]:
+    """Which reading of ``gRa`` is right: proper rotations, and joint consistency.
+
+    Parameters
+    ----------
+    segments : dict
+        Segment name → (gRa (N, 9), gta (N, 3)), in proximal-to-distal order.
+
+    Returns
+    -------
+    dict
+        ``proper_error`` (max deviation from a proper rotation, row reading),
+        ``spread_row_mm`` / ``spread_column_mm`` (sum of :func:`joint_spread` over
+        consecutive segment pairs) and ``layout``: "row", "column", or "undecided"
+        (fewer than two segments with a pose).
+    """
+    names = list(segments)
+    err = max(
+        (proper_rotation_error(rotations_from_gra(g)) for g, _ in segments.values()), default=0.0
+    )
+    spread = {}
+    for layout in ("row", "column"):
+        total = 0.0
+        for a, b in itertools.pairwise(names):
+            (ga, ta), (gb, tb) = segments[a], segments[b]
+            total += joint_spread(
+                rotations_from_gra(ga, layout), ta, rotations_from_gra(gb, layout), tb
+            )
+        spread[layout] = total if len(names) > 1 else float("nan")
+    if len(names) < 2 or not np.isfinite(spread["row"]) or not np.isfinite(spread["column"]):
+        verdict = "undecided"
+    else:
+        verdict = "row" if spread["row"] <= spread["column"] else "column"
+    return {
+        "proper_error": err,
+        "spread_row_mm": spread["row"],
+        "spread_column_mm": spread["column"],
+        "layout": verdict,
+    }
+
+
+def load_sta(path: str | Path) -> tuple[str, Any]:
+    """The top-level variable name and struct of an STA MAT file."""
+    p = existing_file(path)
+    from scipy.io import loadmat
+
+    try:
+        mat = loadmat(str(p), squeeze_me=True, struct_as_record=False)
+    except Exception as exc:
+        raise DataError(f"not a readable MAT file: {exc}", source=str(p)) from None
+    keys = [k for k in mat if not k.startswith("__")]
+    if not keys:
+        raise DataError("MAT file holds no variable", source=str(p))
+    return keys[0], mat[keys[0]]
+
+
+def read_sta(
+    path: str | Path, *, rate: float | None = None, layout: str = "row", raw_markers: bool = False
+) -> list[Trial]:
+    """Read every subject/trial of an STA MAT file into Trials.
+
+    Each segment with skin markers and a bone pose (``gRa``, ``gta``) gives a
+    cluster named after the segment, markers ``<segment>_Mxx`` in the lab (mm),
+    and ``truth.poses[segment]``. Rows without a pose are NaN. Segments with a
+    pose but no markers (FOROIT's pelvis) keep their truth pose; segments with
+    markers but no pose (UNIMELB: only knee angles at another rate) cannot be
+    put in the lab: such a trial is skipped with a warning.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.mat`` file.
+    rate : float, optional
+        Rate in Hz; default from the file's ``info`` (see :func:`sampling_rate`).
+    layout : str
+        Reading of ``gRa``: "row" (verified, default) or "column".
+    raw_markers : bool
+        Use ``mrk_raw`` (before the contributors' gap filling, with its NaN
+        gaps) where a segment has it, instead of ``mrk``.
+
+    Returns
+    -------
+    list of Trial
+        Metadata: lab, task, subject, trial, citation, ``gra_check`` (see
+        :func:`gra_layout_check`), anatomical landmarks in the bone frame, notes.
+    """
+    src = str(path)
+    var, top = load_sta(path)
+    info = getattr(top, "info", None)
+    fs = rate if rate is not None else sampling_rate(info)
+    if fs is None:
+        raise DataError("no sampling frequency in the file's info; pass rate=...", source=src)
+    lab = var.split("_")[1] if var.count("_") >= 2 else var
+    task = var.split("_", 2)[2] if var.count("_") >= 2 else ""
+    trials: list[Trial] = []
+    skipped: list[str] = []
+    for subj in (f for f in _fields(top) if f.lower().startswith("subj")):
+        s = getattr(top, subj)
+        for trial_name in (f for f in _fields(s) if f.lower().startswith("trial")):
+            name = f"{lab}_{task}.{subj}.{trial_name}"
+            trial = _read_one(getattr(s, trial_name), src, fs, layout, name, raw_markers)
+            if trial is None:
+                skipped.append(name)
+                continue
+            meta = {
+                "source": src,
+                "lab": lab,
+                "task": task,
+                "subject": subj,
+                "trial": trial_name,
+                "citation": CITATION,
+                **trial.metadata,
+            }
+            trials.append(Trial(trial.markers, trial.clusters, trial.truth, trial.name, meta))
+    if skipped:
+        # UNIMELB: markers only in the bone frame, reference = knee angles at another rate.
+        warnings.warn(
+            f"{src}: trial(s) {skipped} skipped: no segment has both skin markers and a bone pose "
+            "(gRa/gta), so the markers (given in the bone frame) cannot be placed in the lab",
+            stacklevel=2,
+        )
+    return trials
+
+
+def _read_one(
+    t: Any, src: str, fs: float, layout: str, name: str, raw_markers: bool = False
+) -> Trial | None:
+    posed: dict[str, tuple[NDArray, NDArray]] = {}
+    marked: dict[str, dict[str, NDArray]] = {}
+    landmarks: dict[str, dict[str, list[float]]] = {}
+    notes: dict[str, str] = {}
+    for seg in _fields(t):
+        S = getattr(t, seg)
+        if "gRa" in _fields(S) and "gta" in _fields(S):
+            posed[seg] = (
+                np.atleast_2d(np.asarray(S.gRa, float)),
+                np.atleast_2d(np.asarray(S.gta, float)),
+            )
+        key = "mrk_raw" if raw_markers and "mrk_raw" in _fields(S) else "mrk"
+        if key in _fields(S):
+            mrk = getattr(S, key)
+            marked[seg] = {
+                m: np.atleast_2d(np.asarray(getattr(mrk, m), float)) for m in _fields(mrk)
+            }
+        if "ALs" in _fields(S):
+            landmarks[seg] = {
+                a: np.asarray(getattr(S.ALs, a), float).tolist() for a in _fields(S.ALs)
+            }
+        if "warning" in _fields(S):
+            notes[seg] = str(S.warning)
+    usable = [s for s in marked if s in posed]
+    if not usable:
+        return None
+    unposed = [s for s in marked if s not in posed]
+    if unposed:
+        warnings.warn(
+            f"{src}: {name}: segments {unposed} have no bone pose; their markers are left out",
+            stacklevel=3,
+        )
+    n = {posed[s][0].shape[0] for s in posed} | {
+        m.shape[0] for s in usable for m in marked[s].values()
+    }
+    if len(n) != 1:
+        raise DataError(f"{name}: segments have different frame counts {sorted(n)}", source=src)
+    check = gra_layout_check(posed)
+    positions, names, clusters, poses = [], [], {}, {}
+    for seg in posed:
+        R = rotations_from_gra(posed[seg][0], layout)
+        tr = posed[seg][1]
+        poses[seg] = PoseSeries(R, tr, fs, "mm")
+        if seg not in marked:
+            continue
+        local = np.stack(list(marked[seg].values()), axis=1)  # (N, n, 3) bone frame
+        positions.append(np.einsum("tij,tnj->tni", R, local) + tr[:, None, :])
+        labels = [f"{seg}_{m}" for m in marked[seg]]
+        names += labels
+        clusters[seg] = tuple(labels)
+    x = np.concatenate(positions, axis=1)
+    if not np.isfinite(x).all(axis=2).any():
+        raise DataError(f"{name}: no frame with a usable marker", source=src)
+    markers = MarkerTrajectories(x, names, fs, "mm", 0.0, source=src)
+    meta = {
+        "gra_layout": layout,
+        "gra_check": check,
+        "segments_without_markers": [s for s in posed if s not in marked],
+        "landmarks_bone_frame_mm": landmarks,
+        "notes": notes,
+        "raw_markers": raw_markers,
+    }
+    return Trial(markers, clusters, Truth(poses=poses), name, meta)
