@@ -1,0 +1,116 @@
+"""Speed of the estimators against per-frame baselines measured in the same run.
+
+Run with ``.venv/bin/pytest benchmarks/bench_estimators.py --benchmark-only``.
+
+* ``svd``: ≥ 25× kineticstoolkit's ``geometry.register_points`` and scipy's
+  ``Rotation.align_vectors`` called per frame (9 markers), same rotations.
+* ``pct``: ≥ 100× the plain per-frame reference
+  (:mod:`segpose_plugins.estimators._pct_reference`, scipy's bounded scalar
+  minimiser per frame), with an F no worse on every frame.
+
+Each test stores frames/s and the ratio in ``extra_info`` and fails if the
+ratio misses its target.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import kineticstoolkit.geometry as ktkgeo
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from segpose_plugins.estimators._pct_objective import TIE_ATOL, TIE_RTOL
+from segpose_plugins.estimators._pct_reference import reference_pct
+from segpose_plugins.estimators.pct import PCTEstimator
+from segpose_plugins.estimators.svd import SVDEstimator
+
+from segpose.geometry import rotation_distance
+from segpose.testing import make_motion
+
+SVD_TARGET = 25.0
+PCT_TARGET = 100.0
+N_FAST = 20_000  # frames given to the vectorised estimators
+N_LOOP = 2_000  # frames given to the per-frame baselines (their cost is per frame)
+
+
+def _best_fps(fn, n_frames, rounds=3):
+    best = np.inf
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return n_frames / best
+
+
+@pytest.fixture(scope="module")
+def trial():
+    return make_motion(N_FAST, 9, seed=1, artefact_mm=3.0, noise_mm=0.2)
+
+
+def _fast_fps(benchmark, fn):
+    benchmark.pedantic(fn, rounds=5, iterations=1, warmup_rounds=1)
+    return N_FAST / benchmark.stats.stats.min
+
+
+def test_svd_vs_kineticstoolkit_and_scipy(benchmark, trial):
+    markers = trial.markers
+    est = SVDEstimator()
+    pose = est.estimate(markers)
+    x = markers.positions[:N_LOOP]
+    p = pose.reference
+    ones = np.ones((N_LOOP, 1, 9))
+    glob = np.concatenate([x.transpose(0, 2, 1), ones], axis=1)
+    loc = np.concatenate([np.broadcast_to(p.T, (N_LOOP, 3, 9)), ones], axis=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        H = ktkgeo.register_points(glob, loc)
+        ktk_fps = _best_fps(lambda: ktkgeo.register_points(glob, loc), N_LOOP, rounds=2)
+
+    def scipy_loop():
+        out = np.empty((N_LOOP, 3, 3))
+        for t in range(N_LOOP):
+            out[t] = Rotation.align_vectors(x[t] - x[t].mean(axis=0), p)[0].as_matrix()
+        return out
+
+    R_scipy = scipy_loop()
+    scipy_fps = _best_fps(scipy_loop, N_LOOP, rounds=2)
+    # same results (to 1e-9 degree)
+    assert np.degrees(rotation_distance(pose.rotations[:N_LOOP], H[:, :3, :3])).max() < 1e-9
+    assert np.degrees(rotation_distance(pose.rotations[:N_LOOP], R_scipy)).max() < 1e-9
+
+    fps = _fast_fps(benchmark, lambda: est.estimate(markers))
+    ratios = {"kineticstoolkit": fps / ktk_fps, "scipy": fps / scipy_fps}
+    benchmark.extra_info.update(
+        fps=fps,
+        ktk_fps=ktk_fps,
+        scipy_fps=scipy_fps,
+        **{f"ratio_{k}": v for k, v in ratios.items()},
+    )
+    print(
+        f"\nsvd: {fps:.0f} frames/s; kineticstoolkit {ktk_fps:.0f}, scipy {scipy_fps:.0f}; ratios {ratios}"
+    )
+    for name, ratio in ratios.items():
+        assert ratio >= SVD_TARGET, f"svd is only {ratio:.1f}× {name} (target {SVD_TARGET}×)"
+
+
+def test_pct_vs_per_frame_reference(benchmark, trial):
+    markers = trial.markers
+    est = PCTEstimator()
+    sub = markers.frames(0, N_LOOP // 2)
+    t0 = time.perf_counter()
+    _, F_ref, _ = reference_pct(sub, alpha_max=est.alpha_max)
+    ref_fps = sub.n_frames / (time.perf_counter() - t0)
+
+    pose = est.estimate(sub)
+    F, lam0 = pose.diagnostics["F"], pose.diagnostics["lambda0"]
+    assert (np.sqrt(F) <= np.sqrt(F_ref) * (1 + TIE_RTOL) + TIE_ATOL * lam0).all()
+
+    fps = _fast_fps(benchmark, lambda: est.estimate(markers))
+    ratio = fps / ref_fps
+    benchmark.extra_info.update(fps=fps, reference_fps=ref_fps, ratio=ratio)
+    print(f"\npct: {fps:.0f} frames/s; per-frame reference {ref_fps:.0f}; ratio {ratio:.1f}")
+    assert ratio >= PCT_TARGET, (
+        f"pct is only {ratio:.1f}× the per-frame reference (target {PCT_TARGET}×)"
+    )

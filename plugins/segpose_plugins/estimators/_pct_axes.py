@@ -1,0 +1,143 @@
+"""Consistent PCT axes: handedness (A2–A3), sign continuity (A4) and axis order.
+
+The eigenvectors of an inertia tensor are defined up to the sign of each and,
+when two eigenvalues cross, up to their order. A frame built from them is
+therefore one of the 24 proper *signed permutations* ``S`` of the raw,
+right-handed eigenvector matrix ``A``: ``A S``. The rotation since rest is
+``A(t) S(t) B(t)ᵀ`` with ``B`` the (right-handed) rest eigenvectors of the same
+marker subset.
+
+* ``handedness``: a raw eigenvector matrix with det = −1 has its third axis
+  reversed (Senesh & Wolf 2009, eqs. A2–A3).
+* ``tracking="previous"`` (the appendix's A4, generalised to the axis order):
+  ``S(t)`` is the signed permutation whose rotation is closest to the previous
+  posed frame's rotation (largest ``trace(R(t−1)ᵀ R(t))``). The choice at ``t``
+  is a function of the choice at ``t − 1`` (a map of the 24 states), so the
+  whole chain is a prefix composition of maps, computed in log₂(T) vectorised
+  steps. The first posed frame is anchored to the unweighted least-squares fit.
+* ``tracking="rigid_fit"``: every frame independently takes the signed
+  permutation closest to the unweighted least-squares (Kabsch) rotation. No
+  error can propagate from frame to frame.
+
+Both rules depend only on rotations, so they are invariant to a global rigid
+move of the input and to the order of the markers.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def _proper_signed_permutations() -> NDArray[np.float64]:
+    mats = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            S = np.zeros((3, 3))
+            S[list(perm), range(3)] = signs
+            if np.linalg.det(S) > 0:
+                mats.append(S)
+    out = np.array(mats)
+    # identity first, so that ties (impossible in practice) prefer the raw axes
+    ident = int(np.flatnonzero(np.all(out == np.eye(3), axis=(1, 2)))[0])
+    return np.concatenate([out[ident : ident + 1], np.delete(out, ident, axis=0)])
+
+
+#: The 24 proper signed permutation matrices, identity first.
+SIGNED_PERMUTATIONS = _proper_signed_permutations()
+_FLAT = SIGNED_PERMUTATIONS.reshape(24, 9)
+_IS_PERM_IDENTITY = np.all(np.abs(SIGNED_PERMUTATIONS) == np.eye(3), axis=(1, 2))
+_N_FLIPPED = (SIGNED_PERMUTATIONS.sum(axis=1) < 0).sum(axis=1)
+
+
+def right_handed(E: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Reverse the third column where det = −1 (A2–A3); return the frames and where it was done."""
+    flip = np.linalg.det(E) < 0
+    E = E.copy()
+    E[flip, :, 2] *= -1.0
+    return E, flip
+
+
+_PERMS = np.array(list(itertools.permutations(range(3))))  # (6, 3): column j → row perm[j]
+_PARITY = np.round(np.linalg.det(np.eye(3)[:, _PERMS].transpose(1, 0, 2)))  # sgn of each
+_CODE_TO_INDEX = np.full(6 * 8, -1, dtype=np.intp)
+for _i, _S in enumerate(SIGNED_PERMUTATIONS):
+    _rows = np.argmax(np.abs(_S), axis=0)
+    _p = int(np.flatnonzero((_PERMS == _rows).all(axis=1))[0])
+    _neg = (_S[_rows, range(3)] < 0).astype(int)
+    _CODE_TO_INDEX[_p * 8 + _neg @ [1, 2, 4]] = _i
+
+
+def nearest_signed_permutation(X: NDArray[np.float64]) -> NDArray[np.intp]:
+    """Index (into :data:`SIGNED_PERMUTATIONS`) maximising ⟨S, X⟩ for each X (..., 3, 3).
+
+    Exact: for each of the 6 permutations the best proper sign pattern takes
+    the signs of the matched entries, and if their product has the wrong parity
+    reverses the smallest one.
+    """
+    shape = X.shape[:-2]
+    Xf = X.reshape(-1, 3, 3)
+    e = Xf[:, _PERMS, np.arange(3)]  # (B, 6, 3) matched entries
+    a = np.abs(e)
+    neg = np.signbit(e)
+    wrong = (neg.sum(axis=2) % 2 == 1) != (_PARITY < 0)[None, :]
+    weakest = np.argmin(a, axis=2)
+    score = a.sum(axis=2) - np.where(
+        wrong, 2.0 * np.take_along_axis(a, weakest[..., None], 2)[..., 0], 0.0
+    )
+    best = np.argmax(score, axis=1)
+    rows = np.arange(len(Xf))
+    neg_b = neg[rows, best]
+    flip = wrong[rows, best]
+    neg_b[flip, weakest[rows, best][flip]] ^= True
+    code = best * 8 + neg_b.astype(np.intp) @ np.array([1, 2, 4])
+    return _CODE_TO_INDEX[code].reshape(shape)
+
+
+def track_axes(
+    A: NDArray[np.float64],
+    B: NDArray[np.float64],
+    R_fit: NDArray[np.float64],
+    tracking: str,
+) -> tuple[NDArray[np.intp], dict[str, NDArray]]:
+    """Choose the signed permutation of every posed frame.
+
+    Parameters
+    ----------
+    A, B : ndarray, shape (V, 3, 3)
+        Right-handed eigenvector matrices now and at rest, for the V posed frames in time order.
+    R_fit : ndarray, shape (V, 3, 3)
+        Unweighted least-squares rotations since rest (the anchor / guide).
+    tracking : {"previous", "rigid_fit"}
+
+    Returns
+    -------
+    index : ndarray of int, shape (V,)
+        Index into :data:`SIGNED_PERMUTATIONS`.
+    flags : dict
+        ``axes_flipped`` (V,) number of raw axes reversed, ``axes_reordered`` (V,) bool.
+    """
+    V = A.shape[0]
+    guide = nearest_signed_permutation(np.einsum("tji,tjk,tkl->til", A, R_fit, B))
+    if tracking == "rigid_fit" or V <= 1:
+        index = guide
+    else:
+        # f_t(k) = best S at t given S_k at t-1: round(M_t S_k N_t), M = A_tᵀ A_p, N = B_pᵀ B_t.
+        M = np.einsum("tji,tjk->tik", A[1:], A[:-1])
+        N = np.einsum("tji,tjk->tik", B[:-1], B[1:])
+        X = np.einsum("tij,kjl,tlm->tkim", M, SIGNED_PERMUTATIONS, N)
+        maps = np.empty((V, 24), dtype=np.intp)
+        maps[0] = guide[0]
+        maps[1:] = nearest_signed_permutation(X)
+        # prefix composition: maps[t] ∘ maps[t-1] ∘ … ∘ maps[0] (Hillis–Steele scan)
+        step = 1
+        while step < V:
+            maps[step:] = np.take_along_axis(maps[step:], maps[:-step], axis=1)
+            step *= 2
+        index = maps[:, 0]
+    return index, {
+        "axes_flipped": _N_FLIPPED[index],
+        "axes_reordered": ~_IS_PERM_IDENTITY[index],
+    }

@@ -1,0 +1,298 @@
+"""The reference (rest) configuration of a cluster, shared by ``svd``, ``pct`` and ``solidification``.
+
+An estimator's output is the motion since a reference configuration (see
+:class:`segpose.data.PoseSeries`). Four ways to choose it are offered:
+
+``"first"``
+    The first frame in which every marker is visible and the markers are not
+    collinear. If no frame is complete, the first frame with the most visible
+    markers, its missing markers filled in by a rigid fit (see :func:`fill_missing`).
+``"frame"``
+    A given frame (``reference_frame``, 0-based), missing markers filled in likewise.
+``"mean"``
+    The mean shape of the whole trial: generalised Procrustes analysis without
+    scaling (Gower 1975), rigid fits only, missing samples simply left out,
+    placed in the lab where the ``"first"`` configuration is.
+``"static"``
+    Marker positions of a static trial, given by name (``static_positions``) in
+    ``static_units``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from segpose import MarkerTrajectories
+from segpose.data import UNITS_IN_MM, unit_scale
+from segpose.errors import DataError, ParameterError
+from segpose.geometry import COLLINEAR_TOL, fit_rigid
+
+REFERENCE_METHODS = ("first", "frame", "mean", "static")
+#: Generalised Procrustes stops when the mean shape moves less than this × its size.
+GPA_TOL = 1e-12
+GPA_MAX_ITER = 50
+
+
+def validate_reference_params(
+    owner: str,
+    reference: str,
+    reference_frame: int,
+    static_positions: Mapping[str, Sequence[float]] | None,
+    static_units: str,
+) -> None:
+    """Raise :class:`ParameterError` for an invalid reference choice."""
+    if reference not in REFERENCE_METHODS:
+        raise ParameterError(owner, "reference", f"{reference!r} is not one of {REFERENCE_METHODS}")
+    if isinstance(reference_frame, bool) or not isinstance(reference_frame, int | np.integer):
+        raise ParameterError(owner, "reference_frame", f"must be an int, got {reference_frame!r}")
+    if reference_frame < 0:
+        raise ParameterError(owner, "reference_frame", f"must be ≥ 0, got {reference_frame}")
+    if static_units not in UNITS_IN_MM:
+        raise ParameterError(
+            owner, "static_units", f"{static_units!r} is not one of {sorted(UNITS_IN_MM)}"
+        )
+    if reference == "static":
+        if not isinstance(static_positions, Mapping) or not static_positions:
+            raise ParameterError(
+                owner,
+                "static_positions",
+                "reference='static' needs a mapping marker name → [x, y, z]",
+            )
+    if static_positions is not None:
+        if not isinstance(static_positions, Mapping):
+            raise ParameterError(
+                owner, "static_positions", "must be a mapping marker name → [x, y, z]"
+            )
+        for name, xyz in static_positions.items():
+            arr = np.asarray(xyz, dtype=float) if _is_numeric(xyz) else None
+            if arr is None or arr.shape != (3,) or not np.isfinite(arr).all():
+                raise ParameterError(
+                    owner,
+                    "static_positions",
+                    f"marker {name!r}: expected 3 finite numbers, got {xyz!r}",
+                )
+
+
+def _is_numeric(xyz: Any) -> bool:
+    try:
+        np.asarray(xyz, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def check_cluster(markers: MarkerTrajectories) -> NDArray[np.bool_]:
+    """Reject clusters no estimator can pose; return the visibility mask (T, n).
+
+    Raises
+    ------
+    DataError
+        Fewer than 3 markers, no visible sample, or no frame with 3 visible markers.
+    """
+    if markers.n_markers < 3:
+        raise DataError(
+            f"a cluster needs at least 3 markers, got {markers.n_markers} ({list(markers.names)})",
+            source=markers.source,
+        )
+    vis = markers.visible
+    if not vis.any():
+        raise DataError("no marker is visible in any frame (all-NaN input)", source=markers.source)
+    if not (vis.sum(axis=1) >= 3).any():
+        raise DataError("no frame has 3 visible markers", source=markers.source)
+    return vis
+
+
+def is_collinear(points: NDArray[np.float64]) -> bool:
+    """True if the finite rows of ``points`` (n, 3) span less than a plane (same rule as fit_rigid)."""
+    p = points[np.isfinite(points).all(axis=1)]
+    if len(p) < 3:
+        return True
+    sv = np.linalg.svd(p - p.mean(axis=0), compute_uv=False)
+    return bool(sv[1] <= np.sqrt(COLLINEAR_TOL) * max(sv[0], np.finfo(float).tiny))
+
+
+def collinear_frames(x: NDArray[np.float64], vis: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Frames (T,) whose visible measured markers are fewer than 3 or (near-)collinear.
+
+    :func:`segpose.geometry.fit_rigid` checks the reference side only. Here,
+    with ``λ1 ≥ λ2 ≥ λ3`` the eigenvalues of a frame's scatter matrix, the sum
+    of its principal 2 × 2 minors ``e2`` lies in ``[λ1 λ2, 3 λ1 λ2]`` and the trace
+    in ``[λ1, 3 λ1]``, so ``e2 ≤ COLLINEAR_TOL · tr²`` flags ``λ2 / λ1`` below the
+    fit's tolerance within a factor 9, without an eigen-decomposition.
+    """
+    nv = vis.sum(axis=1)
+    xs = np.where(vis[..., None], x, 0.0)
+    c = xs.sum(axis=1) / np.maximum(nv, 1)[:, None]
+    xc = np.where(vis[..., None], xs - c[:, None, :], 0.0)
+    S = np.matmul(np.swapaxes(xc, 1, 2), xc)
+    tr = S[:, 0, 0] + S[:, 1, 1] + S[:, 2, 2]
+    e2 = (
+        S[:, 0, 0] * S[:, 1, 1]
+        + S[:, 0, 0] * S[:, 2, 2]
+        + S[:, 1, 1] * S[:, 2, 2]
+        - S[:, 0, 1] ** 2
+        - S[:, 0, 2] ** 2
+        - S[:, 1, 2] ** 2
+    )
+    return np.asarray((nv < 3) | (e2 <= COLLINEAR_TOL * tr**2))
+
+
+def fill_missing(ref: NDArray[np.float64], markers: MarkerTrajectories) -> NDArray[np.float64]:
+    """Fill the NaN rows of a reference configuration from the other frames.
+
+    For a missing marker ``i``, every frame where ``i`` and at least three known
+    reference markers are visible is fitted rigidly (least squares) to the known
+    markers; ``i``'s position is the mean of its positions mapped back into the
+    reference. Exact for a rigid cluster.
+    """
+    ref = ref.copy()
+    x = markers.positions
+    vis = markers.visible
+    while True:
+        known = np.isfinite(ref).all(axis=1)
+        missing = np.flatnonzero(~known)
+        if len(missing) == 0:
+            return ref
+        usable = vis & known[None, :]
+        progress = False
+        for i in missing:  # a loop over markers, not frames
+            frames = np.flatnonzero(vis[:, i] & (usable.sum(axis=1) >= 3))
+            if len(frames) == 0:
+                continue
+            R, d, _ = fit_rigid(ref, np.where(known[None, :, None], x[frames], np.nan))
+            ok = np.isfinite(R).all(axis=(1, 2))
+            if not ok.any():
+                continue
+            local = np.einsum("tji,tj->ti", R[ok], x[frames[ok], i] - d[ok])
+            ref[i] = local.mean(axis=0)
+            progress = True
+        if not progress:
+            name = markers.names[int(missing[0])]
+            raise DataError(
+                "cannot place this marker in the reference configuration: it is never visible "
+                "together with 3 non-collinear reference markers",
+                source=markers.source,
+                marker=name,
+            )
+
+
+def _first_reference(markers: MarkerTrajectories, vis: NDArray[np.bool_]) -> NDArray[np.float64]:
+    x = markers.positions
+    complete = np.flatnonzero(vis.all(axis=1))
+    for t in complete:  # stops at the first non-collinear frame (almost always the first)
+        if not is_collinear(x[t]):
+            return x[t].copy()
+    if len(complete):
+        raise DataError("the markers are collinear in every complete frame", source=markers.source)
+    t = int(np.argmax(vis.sum(axis=1)))
+    ref = np.where(vis[t][:, None], x[t], np.nan)
+    if is_collinear(ref):
+        raise DataError(
+            "the markers visible in the reference frame are collinear",
+            source=markers.source,
+            frame=t,
+        )
+    return fill_missing(ref, markers)
+
+
+def mean_shape(markers: MarkerTrajectories, initial: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rigid generalised Procrustes mean of the cluster, placed where ``initial`` is.
+
+    Alternates (i) a least-squares rigid fit of the current mean to every frame
+    and (ii) the average, per marker over the frames where it is visible, of the
+    frames mapped back into the mean's coordinates. The result is re-placed
+    onto ``initial`` by a rigid fit at each step so that its position in the lab
+    is defined (GPA fixes the shape only).
+    """
+    x = markers.positions
+    scale = float(np.sqrt(np.nanmean(np.sum((initial - np.nanmean(initial, 0)) ** 2, axis=1))))
+    ref = initial.copy()
+    for _ in range(GPA_MAX_ITER):
+        R, d, _ = fit_rigid(ref, x)
+        ok = np.isfinite(R).all(axis=(1, 2))
+        local = np.einsum("tji,tnj->tni", R[ok], x[ok] - d[ok, None, :])
+        seen = np.isfinite(local).all(axis=2)
+        count = seen.sum(axis=0)
+        new = np.where(seen[..., None], local, 0.0).sum(axis=0) / np.maximum(count, 1)[:, None]
+        new[count == 0] = ref[count == 0]
+        Ra, da, _ = fit_rigid(new, initial[None])
+        new = new @ Ra[0].T + da[0]
+        step = float(np.abs(new - ref).max())
+        ref = new
+        if step <= GPA_TOL * scale:
+            break
+    return ref
+
+
+def reference_configuration(
+    markers: MarkerTrajectories,
+    *,
+    method: str,
+    frame: int = 0,
+    static_positions: Mapping[str, Sequence[float]] | None = None,
+    static_units: str = "mm",
+) -> NDArray[np.float64]:
+    """The reference configuration of the cluster in lab coordinates, shape (n, 3).
+
+    Parameters
+    ----------
+    markers : MarkerTrajectories
+        The cluster.
+    method : {"first", "frame", "mean", "static"}
+        How to choose it (module docstring).
+    frame : int
+        The frame for ``method="frame"``.
+    static_positions : mapping of str to 3 numbers
+        Marker positions of a static trial, for ``method="static"``.
+    static_units : str
+        Units of ``static_positions``.
+
+    Raises
+    ------
+    DataError
+        Unusable cluster, out-of-range frame, a marker missing from the static
+        positions, or collinear reference markers.
+    """
+    vis = check_cluster(markers)
+    x = markers.positions
+    if method == "first":
+        ref = _first_reference(markers, vis)
+    elif method == "frame":
+        if frame >= markers.n_frames:
+            raise DataError(
+                f"reference_frame {frame} is beyond the last frame ({markers.n_frames - 1})",
+                source=markers.source,
+            )
+        ref = np.where(vis[frame][:, None], x[frame], np.nan)
+        if vis[frame].sum() < 3 or is_collinear(ref):
+            raise DataError(
+                "the reference frame has fewer than 3 visible non-collinear markers",
+                source=markers.source,
+                frame=frame,
+            )
+        ref = fill_missing(ref, markers)
+    elif method == "mean":
+        ref = mean_shape(markers, _first_reference(markers, vis))
+    elif method == "static":
+        assert static_positions is not None
+        scale = unit_scale(static_units, markers.units)
+        rows = []
+        for name in markers.names:
+            if name not in static_positions:
+                raise DataError(
+                    f"reference='static' but static_positions has no such marker "
+                    f"(it has {sorted(static_positions)})",
+                    source=markers.source,
+                    marker=name,
+                )
+            rows.append(np.asarray(static_positions[name], dtype=float) * scale)
+        ref = np.array(rows)
+    else:  # validate() prevents this
+        raise DataError(f"unknown reference method {method!r}")
+    if is_collinear(ref):
+        raise DataError("the reference configuration is collinear", source=markers.source)
+    return ref

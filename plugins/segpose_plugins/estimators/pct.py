@@ -1,0 +1,275 @@
+"""The ``pct`` estimator: the point cluster technique as used by Senesh & Wolf (2009).
+
+Andriacchi T. P., Alexander E. J., Toney M. K., Dyrby C., Sum J. (1998) "A point
+cluster method for in vivo motion analysis: applied to a study of knee
+kinematics", J. Biomech. Eng. 120:743–749; Senesh M., Wolf A. (2009) "Motion
+estimation using point cluster method and Kalman filter", J. Biomech. Eng.
+131:071001, section 2.1 (eqs. 1–4) and the appendix (eqs. A1–A4).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+import segpose
+from segpose import MarkerTrajectories, PoseEstimator, PoseSeries
+from segpose.data import unit_scale
+from segpose.errors import DataError, ParameterError
+from segpose.geometry import COLLINEAR_TOL
+
+from ._pct_axes import SIGNED_PERMUTATIONS, right_handed, track_axes
+from ._pct_objective import (
+    covariance_from_moments,
+    displacement_scores,
+    lambda_from_moments,
+    minimise_alpha,
+    moment_features,
+    rest_moment_features,
+)
+from ._reference import reference_configuration, validate_reference_params
+
+TRACKING = ("previous", "rigid_fit")
+#: Frames solved together (bounds the memory of the (frames, 20, n) moment features).
+BLOCK = 4096
+
+
+def inertia_from_moments(M: np.ndarray, n_visible: np.ndarray) -> np.ndarray:
+    """Inertia tensor (..., 3, 3) of unit-mean weights, ``m (tr C · 1 − C)`` (eq. 1's I(t))."""
+    C = covariance_from_moments(M)
+    tr = np.trace(C, axis1=-2, axis2=-1)
+    return n_visible[..., None, None] * (tr[..., None, None] * np.eye(3) - C)
+
+
+def _visibility_patterns(vis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct rows of ``vis`` (P, n) and each frame's row index (T,)."""
+    if vis.shape[1] <= 62:  # pack each row into one integer: much faster than row-unique
+        codes = vis.astype(np.int64) @ (np.int64(1) << np.arange(vis.shape[1], dtype=np.int64))
+        _, first, which = np.unique(codes, return_index=True, return_inverse=True)
+        return vis[first], which.reshape(-1)
+    patterns, which = np.unique(vis, axis=0, return_inverse=True)
+    return patterns, which.reshape(-1)
+
+
+def _collinear_from_inertia(ev: np.ndarray, n_visible: np.ndarray) -> np.ndarray:
+    """Collinearity from ascending inertia eigenvalues ``e_k = m (tr C − c_k)``.
+
+    The covariance eigenvalues are ``c_k = tr C − e_k / m`` with ``tr C = Σ e / (2m)``;
+    the test is that of :func:`segpose.geometry.fit_rigid` on them.
+    """
+    e = ev / np.maximum(n_visible, 1)[:, None]
+    trc = e.sum(axis=1) / 2
+    c_max, c_mid = trc - e[:, 0], trc - e[:, 1]
+    return np.asarray(c_mid <= COLLINEAR_TOL * np.maximum(c_max, np.finfo(float).tiny))
+
+
+class PCTEstimator(PoseEstimator):
+    """Point cluster technique: weighted inertia-tensor axes, weights chosen per frame (eqs. 1–4).
+
+    Per frame ``t``: the weights ``w_i(α) = exp(−α u_i)`` (``u_i`` the marker's
+    displacement from rest in the cluster frame relative to the largest one; see
+    :mod:`segpose_plugins.estimators._pct_objective`) with the α in
+    ``[0, alpha_max]`` that globally minimises ``F = (Λ_s − Λ_0)²`` (eq. 4), Λ_0
+    being the rest configuration's eigenvalue norm *with the same weights*; the
+    eigenvectors of the weighted inertia tensors now and at rest form the
+    cluster frames ``R(t)`` and ``R(0)`` (eqs. 1–2), made right-handed (A2–A3)
+    and continuous (A4, and in axis order; see
+    :mod:`segpose_plugins.estimators._pct_axes`). The pose is the rotation since
+    rest ``R(t) R(0)ᵀ`` (section 2.1), exact for a rigid cluster whatever the
+    weights, and the translation that takes the rest configuration's weighted
+    centre of mass onto the frame's.
+
+    With missing markers a frame uses its visible markers both now and at
+    rest (their own Λ_0 and rest axes), which stays exact for a rigid motion.
+
+    Parameters
+    ----------
+    reference, reference_frame, static_positions, static_units
+        The rest configuration, as for the ``svd`` estimator.
+    alpha_max : float
+        Largest distribution parameter (dimensionless); at α the most displaced
+        marker weighs ``exp(−α)`` relative to an undisplaced one.
+    grid_points : int
+        Number of α values of the global search grid over ``[0, alpha_max]``.
+    tracking : {"previous", "rigid_fit"}
+        Axis continuity rule: with the previous frame (A4) or with the
+        unweighted least-squares fit of each frame.
+
+    Notes
+    -----
+    Diagnostics (per frame): ``alpha``, ``F`` (trial units⁴: Λ is in units², the
+    weights being dimensionless with mean 1), ``lambda0`` (Λ_0 at the chosen α),
+    ``residual_mm`` (RMS distance of the posed rest
+    configuration from the markers), ``n_markers``, ``handedness_fixed``,
+    ``axes_flipped``, ``axes_reordered``; counts ``n_handedness_fixes``,
+    ``n_sign_fixes``, ``n_reorders``, ``n_undefined``.
+    """
+
+    name = "pct"
+
+    def __init__(
+        self,
+        reference: str = "first",
+        reference_frame: int = 0,
+        static_positions: Mapping[str, Sequence[float]] | None = None,
+        static_units: str = "mm",
+        alpha_max: float = 5.0,
+        grid_points: int = 32,
+        tracking: str = "rigid_fit",
+    ) -> None:
+        self.reference = reference
+        self.reference_frame = reference_frame
+        self.static_positions = static_positions
+        self.static_units = static_units
+        self.alpha_max = alpha_max
+        self.grid_points = grid_points
+        self.tracking = tracking
+
+    def validate(self) -> None:
+        """Check every parameter."""
+        validate_reference_params(
+            self.name,
+            self.reference,
+            self.reference_frame,
+            self.static_positions,
+            self.static_units,
+        )
+        a = self.alpha_max
+        if isinstance(a, bool) or not isinstance(a, int | float) or not np.isfinite(a) or a <= 0:
+            raise ParameterError(self.name, "alpha_max", f"must be a finite number > 0, got {a!r}")
+        g = self.grid_points
+        if isinstance(g, bool) or not isinstance(g, int | np.integer) or g < 3:
+            raise ParameterError(self.name, "grid_points", f"must be an int ≥ 3, got {g!r}")
+        if self.tracking not in TRACKING:
+            raise ParameterError(
+                self.name, "tracking", f"{self.tracking!r} is not one of {TRACKING}"
+            )
+
+    def _solve_block(
+        self,
+        p: np.ndarray,
+        x: np.ndarray,
+        vis: np.ndarray,
+        nv: np.ndarray,
+        scale: np.ndarray,
+    ) -> tuple[np.ndarray, ...]:
+        """Weights, α, F and the eigen-decompositions now and at rest for frames that can be posed."""
+        u, R_fit = displacement_scores(p, x, vis)
+        # moment features now and at rest (same weights for both, see _pct_objective)
+        feats = np.concatenate([moment_features(x, vis), rest_moment_features(p, vis)], axis=1)
+        alpha, gap = minimise_alpha(
+            u, feats, nv, scale, float(self.alpha_max), int(self.grid_points)
+        )
+        # Cluster frames now and at rest with the chosen weights, eqs. 1–2.
+        w = np.exp(-alpha[:, None] * u) * vis
+        M = np.matmul(feats, w[:, :, None])[:, :, 0]
+        lam0 = lambda_from_moments(M[:, 10:], nv)
+        ev, A = np.linalg.eigh(inertia_from_moments(M[:, :10], nv))
+        _, B = np.linalg.eigh(inertia_from_moments(M[:, 10:], nv))
+        return u, R_fit, alpha, gap, lam0, w, ev, A, B
+
+    def estimate(self, markers: MarkerTrajectories) -> PoseSeries:
+        """Estimate the cluster's motion since rest in every frame."""
+        ref = reference_configuration(
+            markers,
+            method=self.reference,
+            frame=self.reference_frame,
+            static_positions=self.static_positions,
+            static_units=self.static_units,
+        )
+        centroid = ref.mean(axis=0)
+        p = ref - centroid
+        x = markers.positions
+        T = markers.n_frames
+        vis = markers.visible
+        nv = vis.sum(axis=1).astype(float)
+
+        # Rest at the rest weights, per visibility pattern (few): collinearity of the
+        # rest subset, and Λ_0(α = 0), the scale of the tie tolerance.
+        patterns, which = _visibility_patterns(vis)
+        nv_pat = patterns.sum(axis=1).astype(float)
+        M_pat = patterns.astype(float) @ moment_features(p[None], np.ones((1, len(p)), bool))[0].T
+        M_pat[nv_pat == 0] = 1.0  # unused, keeps the arithmetic finite
+        ev0 = np.linalg.eigvalsh(inertia_from_moments(M_pat, nv_pat))
+        lam0_pat = lambda_from_moments(M_pat, nv_pat)
+        # inertia eigenvalues e_k = m (tr C − c_k): covariance eigenvalues in reverse order
+        planar_pat = (nv_pat >= 3) & ~_collinear_from_inertia(ev0, nv_pat)
+        pos = np.flatnonzero(planar_pat[which])  # frames with ≥ 3 visible non-collinear markers
+        if len(pos) == 0:
+            raise DataError("no frame has 3 visible, non-collinear markers", source=markers.source)
+        vis_p, nv_p = vis[pos], nv[pos]
+
+        # Per block of frames (bounded memory): weights, global minimum, axes now and at rest.
+        parts: list[tuple[np.ndarray, ...]] = []
+        for start in range(0, len(pos), BLOCK):
+            fr = pos[start : start + BLOCK]
+            parts.append(self._solve_block(p, x[fr], vis[fr], nv[fr], lam0_pat[which[fr]]))
+        u, R_fit, alpha, gap, lam0, w, ev, A, B = (np.concatenate(v) for v in zip(*parts))
+        # Collinear *measured* markers (possible with a static reference) get no pose.
+        keep = ~_collinear_from_inertia(ev, nv_p)
+        if not keep.all():
+            pos, u, R_fit, alpha, gap, lam0, w, A, B = (
+                v[keep] for v in (pos, u, R_fit, alpha, gap, lam0, w, A, B)
+            )
+            vis_p, nv_p = vis[pos], nv[pos]
+            if len(pos) == 0:
+                raise DataError(
+                    "no frame has 3 visible, non-collinear markers", source=markers.source
+                )
+        B, _ = right_handed(B)
+        A, fixed_now = right_handed(A)
+        index, flags = track_axes(A, B, R_fit, self.tracking)
+        Rp = np.matmul(np.matmul(A, SIGNED_PERMUTATIONS[index]), np.swapaxes(B, 1, 2))  # R(t) R(0)ᵀ
+
+        # Translation: weighted centre of mass of the rest configuration → of the frame.
+        xs = np.where(vis_p[..., None], x[pos], 0.0)
+        wsum = w.sum(axis=1)[:, None]
+        com_now = np.matmul(w[:, None, :], xs)[:, 0] / wsum
+        com_rest = (w @ p) / wsum
+        d = com_now - np.matmul(Rp, com_rest[:, :, None])[:, :, 0]
+        fitted = np.matmul(p[None], np.swapaxes(Rp, 1, 2)) + d[:, None, :]
+        sq = np.where(vis_p, ((fitted - xs) ** 2).sum(axis=2), 0.0)
+        rms = np.sqrt(sq.sum(axis=1) / nv_p) * unit_scale(markers.units, "mm")
+
+        R = np.full((T, 3, 3), np.nan)
+        D = np.full((T, 3), np.nan)
+        R[pos], D[pos] = Rp, d
+
+        def per_frame(values: np.ndarray, fill: Any) -> np.ndarray:
+            out = np.full(T, fill, dtype=np.asarray(values).dtype if fill is not np.nan else float)
+            out[pos] = values
+            return out
+
+        diagnostics: dict[str, Any] = {
+            "alpha": per_frame(alpha, np.nan),
+            "F": per_frame(gap**2, np.nan),
+            "lambda0": per_frame(lam0, np.nan),
+            "residual_mm": per_frame(rms, np.nan),
+            "n_markers": vis.sum(axis=1),
+            "handedness_fixed": per_frame(fixed_now, False),
+            "axes_flipped": per_frame(flags["axes_flipped"], 0),
+            "axes_reordered": per_frame(flags["axes_reordered"], False),
+            "n_handedness_fixes": int(fixed_now.sum()),
+            "n_sign_fixes": int((flags["axes_flipped"] > 0).sum()),
+            "n_reorders": int(flags["axes_reordered"].sum()),
+            "n_undefined": int(T - len(pos)),
+        }
+        return PoseSeries(
+            R,
+            D,
+            markers.rate,
+            markers.units,
+            reference=p,
+            reference_centroid=centroid,
+            names=markers.names,
+            diagnostics=diagnostics,
+            start_s=markers.start_s,
+        )
+
+
+@segpose.hookimpl
+def segpose_register_estimators(register):  # type: ignore[no-untyped-def]
+    """Register :class:`PCTEstimator`."""
+    register(PCTEstimator)

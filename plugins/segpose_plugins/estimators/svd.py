@@ -1,0 +1,162 @@
+"""The ``svd`` estimator: least-squares rigid fit of the reference configuration to every frame.
+
+Söderkvist I., Wedin P.-Å. (1993) "Determining the movements of the skeleton
+using well-configured markers", J. Biomech. 26(12):1473–1477; Challis J. H.
+(1995) "A procedure for determining rigid body transformation parameters",
+J. Biomech. 28(6):733–737 (the reflection fix, det = +1).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import segpose
+from segpose import MarkerTrajectories, PoseEstimator, PoseSeries
+from segpose.data import unit_scale
+from segpose.errors import DataError, ParameterError
+from segpose.geometry import fit_rigid
+
+from ._reference import collinear_frames, reference_configuration, validate_reference_params
+
+
+def marker_weights(
+    weights: Mapping[str, float] | None, names: Sequence[str]
+) -> NDArray[np.float64] | None:
+    """Per-marker weights in the order of ``names`` (markers not in the mapping weigh 1)."""
+    if weights is None:
+        return None
+    return np.array([float(weights.get(n, 1.0)) for n in names])
+
+
+def validate_weights(owner: str, weights: Mapping[str, float] | None) -> None:
+    """Weights must be a mapping marker name → finite number ≥ 0."""
+    if weights is None:
+        return
+    if not isinstance(weights, Mapping):
+        raise ParameterError(
+            owner, "weights", f"must be a mapping marker name → weight, got {weights!r}"
+        )
+    for k, v in weights.items():
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, int | float | np.number)
+            or not np.isfinite(v)
+            or v < 0
+        ):
+            raise ParameterError(
+                owner, "weights", f"marker {k!r}: weight must be a finite number ≥ 0, got {v!r}"
+            )
+
+
+class SVDEstimator(PoseEstimator):
+    """Least-squares rigid fit (Söderkvist & Wedin 1993), reflections excluded (Challis 1995).
+
+    Per frame, the rotation ``R`` and translation ``d`` minimising
+    ``Σ_i w_i |R p_i + d − x_i(t)|²`` over the markers visible in that frame,
+    where ``p_i`` is the reference configuration centred on its centroid.
+    Batched over frames (:func:`segpose.geometry.fit_rigid`).
+
+    Parameters
+    ----------
+    reference : {"first", "frame", "mean", "static"}
+        The reference configuration: the first complete frame, the frame
+        ``reference_frame``, the trial's rigid Procrustes mean shape, or a static
+        trial's positions ``static_positions``.
+    reference_frame : int
+        0-based frame used when ``reference="frame"``.
+    static_positions : mapping of str to [x, y, z], optional
+        Marker positions of a static trial, by marker name, in ``static_units``.
+    static_units : {"mm", "cm", "m"}
+        Units of ``static_positions``.
+    weights : mapping of str to float, optional
+        Non-negative per-marker weights by name (markers not listed weigh 1).
+
+    Notes
+    -----
+    Frames with fewer than 3 visible markers (or collinear ones) get a NaN pose.
+    Diagnostics: ``residual_mm`` (T,) the RMS distance between fitted and
+    measured markers in mm, ``n_markers`` (T,) the markers used, and the count
+    ``n_undefined`` of frames without a pose.
+    """
+
+    name = "svd"
+
+    def __init__(
+        self,
+        reference: str = "first",
+        reference_frame: int = 0,
+        static_positions: Mapping[str, Sequence[float]] | None = None,
+        static_units: str = "mm",
+        weights: Mapping[str, float] | None = None,
+    ) -> None:
+        self.reference = reference
+        self.reference_frame = reference_frame
+        self.static_positions = static_positions
+        self.static_units = static_units
+        self.weights = weights
+
+    def validate(self) -> None:
+        """Check the reference choice and the weights."""
+        validate_reference_params(
+            self.name,
+            self.reference,
+            self.reference_frame,
+            self.static_positions,
+            self.static_units,
+        )
+        validate_weights(self.name, self.weights)
+
+    def reference_of(self, markers: MarkerTrajectories) -> NDArray[np.float64]:
+        """The reference configuration (n, 3) in lab coordinates chosen by the parameters."""
+        return reference_configuration(
+            markers,
+            method=self.reference,
+            frame=self.reference_frame,
+            static_positions=self.static_positions,
+            static_units=self.static_units,
+        )
+
+    def estimate(self, markers: MarkerTrajectories) -> PoseSeries:
+        """Fit the reference configuration to every frame of ``markers``."""
+        ref = self.reference_of(markers)
+        centroid = ref.mean(axis=0)
+        p = ref - centroid
+        w = marker_weights(self.weights, markers.names)
+        R, d, rms = fit_rigid(p, markers.positions, w)
+        used = markers.visible if w is None else markers.visible & (w > 0)[None, :]
+        # fit_rigid checks the reference side only; collinear measured markers leave
+        # the rotation about their line undetermined.
+        bad = collinear_frames(markers.positions, used)
+        R[bad], d[bad], rms[bad] = np.nan, np.nan, np.nan
+        valid = np.isfinite(R).all(axis=(1, 2))
+        if not valid.any():
+            raise DataError(
+                "no frame has 3 visible, non-collinear, positively weighted markers",
+                source=markers.source,
+            )
+        diagnostics: dict[str, Any] = {
+            "residual_mm": rms * unit_scale(markers.units, "mm"),
+            "n_markers": used.sum(axis=1),
+            "n_undefined": int((~valid).sum()),
+        }
+        return PoseSeries(
+            R,
+            d,
+            markers.rate,
+            markers.units,
+            reference=p,
+            reference_centroid=centroid,
+            names=markers.names,
+            diagnostics=diagnostics,
+            start_s=markers.start_s,
+        )
+
+
+@segpose.hookimpl
+def segpose_register_estimators(register):  # type: ignore[no-untyped-def]
+    """Register :class:`SVDEstimator`."""
+    register(SVDEstimator)
