@@ -1,9 +1,214 @@
-"""Subcommands beyond ``plugins``: filled in as the runner and reports land."""
+"""Subcommands beyond ``plugins``: ``run``, ``report`` and ``reproduce``.
+
+``segpose run EXPERIMENT.toml --out DIR`` computes a comparison matrix (see
+``docs/runner.md``); ``segpose report DIR`` rebuilds tables, figures and
+``report.md`` from stored results without recomputing; ``segpose reproduce
+senesh2009 --out DIR`` runs a packaged experiment (the paper's).
+"""
 
 from __future__ import annotations
 
+import shutil
+import sys
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
 import click
+
+from .errors import ExperimentError, SegposeError
+
+
+class FailedCellsError(click.exceptions.Exit):
+    """Exit status 1 after a run in which some cells failed (the summary is printed first)."""
+
+
+class _Progress:
+    """Cells done/total with ETA: a tqdm bar on a terminal, plain log lines otherwise."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.quiet = quiet
+        self.bar: Any = None
+        self.tty = sys.stderr.isatty()
+
+    def __call__(self, outcome: Any, done: int, total: int) -> None:
+        if self.quiet:
+            return
+        if self.tty:
+            if self.bar is None:
+                from tqdm import tqdm
+
+                # an explicit width: some pseudo-terminals report 0 columns
+                width = shutil.get_terminal_size((100, 20)).columns or 100
+                self.bar = tqdm(total=total, initial=done - 1, unit="cell", ncols=width)
+            self.bar.update(1)
+            if outcome.status != "ok":
+                self.bar.write(f"failed: {outcome.cell.name}: {outcome.error}")
+            return
+        status = "ok" if outcome.status == "ok" else f"FAILED ({outcome.error})"
+        click.echo(
+            f"segpose: [{done}/{total}] {outcome.cell.name} {status} {outcome.seconds:.2f} s",
+            err=True,
+        )
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _run(experiment: Any, out: Path, opts: dict[str, Any]) -> None:
+    from .runner.run import run_experiment
+
+    progress = _Progress(opts["quiet"])
+    try:
+        result = run_experiment(
+            experiment,
+            out,
+            executor=opts["executor"],
+            workers=opts["workers"],
+            scheduler=opts["scheduler"],
+            force=opts["force"],
+            plugin_modules=tuple(opts["plugin"]),
+            progress=progress,
+            report=not opts["no_report"],
+        )
+    finally:
+        progress.close()
+    click.echo(
+        f"segpose: {len(result.cells)} cells: {result.computed} computed, {result.skipped} "
+        f"already stored, {len(result.failed)} failed ({result.seconds:.1f} s) -> {out}",
+        err=True,
+    )
+    if result.failed:
+        click.echo(f"segpose: {len(result.failed)} cell(s) failed:", err=True)
+        for name, err in result.failed:
+            click.echo(f"  {name}: {err}", err=True)
+        raise FailedCellsError(1)
+
+
+def _register_plugins(modules: tuple[str, ...]) -> None:
+    from .runner.pipeline import ensure_plugins
+
+    ensure_plugins(modules)
+
+
+_exec_options = [
+    click.option(
+        "--out",
+        "out",
+        required=True,
+        type=click.Path(file_okay=False, path_type=Path),
+        help="Output directory (created; re-running resumes).",
+    ),
+    click.option(
+        "--workers",
+        type=int,
+        default=None,
+        help="Local processes or Dask workers (default: number of cores).",
+    ),
+    click.option(
+        "--executor",
+        type=click.Choice(["local", "serial", "dask"]),
+        default="local",
+        show_default=True,
+        help="local processes, this process only, or Dask.",
+    ),
+    click.option(
+        "--scheduler",
+        default=None,
+        help="Address of a running Dask scheduler (tcp://host:8786); implies dask.",
+    ),
+    click.option("--force", is_flag=True, help="Recompute every cell, even stored ones."),
+    click.option(
+        "--plugin",
+        multiple=True,
+        metavar="MODULE",
+        help="Import a local plugin module (dotted name or .py path) and register it; "
+        "repeatable. Workers import it too.",
+    ),
+    click.option("--no-report", is_flag=True, help="Write the tables but not report.md/figures."),
+    click.option("--quiet", is_flag=True, help="No progress output."),
+]
+
+
+def _with_exec_options(f: Any) -> Any:
+    for opt in reversed(_exec_options):
+        f = opt(f)
+    return f
+
+
+@click.command("run")
+@click.argument("experiment", type=click.Path(dir_okay=False, path_type=Path))
+@_with_exec_options
+def run_cmd(experiment: Path, out: Path, **opts: Any) -> None:
+    """Run the comparison matrix of EXPERIMENT (a TOML file) into --out.
+
+    Finished cells are stored as they complete; running the same command again
+    skips them. Exits 1, naming them, if some cells failed.
+    """
+    from .runner.experiment import load_experiment
+
+    _register_plugins(tuple(opts["plugin"]))
+    exp = load_experiment(experiment)
+    _run(exp, out, opts)
+
+
+@click.command("report")
+@click.argument("directory", type=click.Path(file_okay=False, exists=True, path_type=Path))
+def report_cmd(directory: Path) -> None:
+    """Rebuild tables, figures and report.md of DIRECTORY from its stored cells (no recompute)."""
+    from .runner.report import build_report
+    from .runner.tables import build_tables
+
+    build_tables(directory)
+    path = build_report(directory)
+    click.echo(f"segpose: report written to {path}", err=True)
+
+
+def packaged_experiments() -> dict[str, Any]:
+    """The experiments shipped with segpose, by name (``senesh2009``, ``sta-opendata`` …)."""
+    root = resources.files("segpose") / "experiments"
+    if not root.is_dir():
+        return {}
+    return {p.name[:-5]: p for p in root.iterdir() if p.name.endswith(".toml")}
+
+
+@click.command("reproduce")
+@click.argument("name")
+@click.option(
+    "--base-dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Directory relative data paths are resolved against (default: ./experiments "
+    "if it exists, else the packaged copy's folder).",
+)
+@_with_exec_options
+def reproduce_cmd(name: str, base_dir: Path | None, out: Path, **opts: Any) -> None:
+    """Run a packaged experiment: senesh2009 (the paper), sta-opendata or demo.
+
+    Example: ``segpose reproduce senesh2009 --out results/senesh2009``.
+    """
+    from .runner.experiment import parse_experiment
+
+    known = packaged_experiments()
+    if name not in known:
+        raise ExperimentError(f"no packaged experiment {name!r}; available: {sorted(known)}")
+    _register_plugins(tuple(opts["plugin"]))
+    res = known[name]
+    if base_dir is None and Path("experiments").is_dir():
+        base_dir = Path("experiments").resolve()
+    exp = parse_experiment(
+        res.read_text(encoding="utf-8"),
+        f"segpose/experiments/{name}.toml",
+        base_dir=base_dir or Path(str(res)).parent,
+    )
+    _run(exp, out, opts)
 
 
 def register(group: click.Group) -> None:
-    """Attach the optional subcommands to the ``segpose`` group."""
+    """Attach the ``run``, ``report`` and ``reproduce`` subcommands to the ``segpose`` group."""
+    for cmd in (run_cmd, report_cmd, reproduce_cmd):
+        group.add_command(cmd)
+
+
+__all__ = ["FailedCellsError", "SegposeError", "packaged_experiments", "register"]

@@ -54,7 +54,13 @@ _N_FLIPPED = (SIGNED_PERMUTATIONS.sum(axis=1) < 0).sum(axis=1)
 
 def right_handed(E: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Reverse the third column where det = −1 (A2–A3); return the frames and where it was done."""
-    flip = np.linalg.det(E) < 0
+    # det of the 3 × 3 matrices written out (its sign only; ±1 for eigenvector frames)
+    det = (
+        E[:, 0, 0] * (E[:, 1, 1] * E[:, 2, 2] - E[:, 1, 2] * E[:, 2, 1])
+        - E[:, 0, 1] * (E[:, 1, 0] * E[:, 2, 2] - E[:, 1, 2] * E[:, 2, 0])
+        + E[:, 0, 2] * (E[:, 1, 0] * E[:, 2, 1] - E[:, 1, 1] * E[:, 2, 0])
+    )
+    flip = det < 0
     E = E.copy()
     E[flip, :, 2] *= -1.0
     return E, flip
@@ -120,7 +126,7 @@ def track_axes(
         ``axes_flipped`` (V,) number of raw axes reversed, ``axes_reordered`` (V,) bool.
     """
     V = A.shape[0]
-    guide = nearest_signed_permutation(np.einsum("tji,tjk,tkl->til", A, R_fit, B))
+    guide = nearest_signed_permutation(np.matmul(np.matmul(np.swapaxes(A, 1, 2), R_fit), B))
     if tracking == "rigid_fit" or V <= 1:
         index = guide
     else:

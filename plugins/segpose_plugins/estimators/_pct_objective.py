@@ -62,8 +62,9 @@ RIGID_RTOL = 1e-9
 ROOT_STEPS = 10
 #: Grid minima of |Λ_s − Λ_0| refined per frame without a root (the lowest ones).
 MAX_LOCAL_MINIMA = 3
-#: Frames per block in the grid evaluation (keeps the weights in cache).
-CHUNK = 256
+#: Frames × α values per block in the evaluation of Λ (keeps the weights in cache):
+#: 256 frames of a 32-point grid, all frames of a one-α refinement step at once.
+CHUNK = 256 * 32
 
 
 def displacement_scores(
@@ -74,8 +75,14 @@ def displacement_scores(
     ``u`` is 0 for missing markers and in frames where the cluster is rigid.
     """
     R, d, _ = fit_rigid(p, x)
-    fitted = np.matmul(p[None], np.swapaxes(R, 1, 2)) + d[:, None, :]
-    delta = np.where(vis, np.linalg.norm(fitted - np.where(vis[..., None], x, 0.0), axis=2), 0.0)
+    resid = np.matmul(p, np.ascontiguousarray(np.swapaxes(R, 1, 2)))  # contiguous: faster
+    resid += d[:, None, :]
+    all_visible = bool(vis.all())
+    resid -= x if all_visible else np.where(vis[..., None], x, 0.0)
+    resid *= resid
+    delta = np.sqrt(resid[..., 0] + resid[..., 1] + resid[..., 2])  # |fitted − x|
+    if not all_visible:
+        delta[~vis] = 0.0
     delta = np.nan_to_num(delta, nan=0.0)
     radius = np.sqrt(
         (vis * (p**2).sum(axis=1)[None, :]).sum(axis=1) / np.maximum(vis.sum(axis=1), 1)
@@ -86,20 +93,28 @@ def displacement_scores(
     return u, R
 
 
-def moment_features(x: NDArray[np.float64], vis: NDArray[np.bool_]) -> NDArray[np.float64]:
+def moment_features(
+    x: NDArray[np.float64], vis: NDArray[np.bool_], out: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
     """Per-marker moment features (T, 10, n): 1, x, y, z, xx, yy, zz, xy, xz, yz (0 where missing).
 
     Positions are first centred on each frame's unweighted visible centroid so
     that the covariance does not suffer from cancellation far from the origin.
     The moments of weights ``w`` (T, n) are then ``features @ w``. Missing
-    markers have all-zero features, so they never weigh in.
+    markers have all-zero features, so they never weigh in. ``out`` (T, 10, n),
+    if given, receives the features (saves a copy when stacking feature sets).
     """
     T, n, _ = x.shape
-    xs = np.where(vis[..., None], x, 0.0)
+    all_visible = bool(vis.all())  # then the masks below are identities: skip them
+    xs = x if all_visible else np.where(vis[..., None], x, 0.0)
     c = xs.sum(axis=1) / np.maximum(vis.sum(axis=1), 1)[:, None]
-    out = np.empty((T, 10, n))
+    if out is None:
+        out = np.empty((T, 10, n))
     out[:, 0] = vis
-    out[:, 1:4] = np.swapaxes(np.where(vis[..., None], xs - c[:, None, :], 0.0), 1, 2)
+    centred = xs - c[:, None, :]
+    out[:, 1:4] = np.swapaxes(
+        centred if all_visible else np.where(vis[..., None], centred, 0.0), 1, 2
+    )
     X, Y, Z = out[:, 1], out[:, 2], out[:, 3]
     np.multiply(X, X, out=out[:, 4])
     np.multiply(Y, Y, out=out[:, 5])
@@ -110,13 +125,16 @@ def moment_features(x: NDArray[np.float64], vis: NDArray[np.bool_]) -> NDArray[n
     return out
 
 
-def rest_moment_features(p: NDArray[np.float64], vis: NDArray[np.bool_]) -> NDArray[np.float64]:
+def rest_moment_features(
+    p: NDArray[np.float64], vis: NDArray[np.bool_], out: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
     """Moment features (T, 10, n) of the rest configuration ``p`` (n, 3), masked by ``vis``.
 
     ``p`` is centred on its centroid, so no per-frame centring is needed.
+    ``out`` as for :func:`moment_features`.
     """
     one = np.ones((1, p.shape[0]), bool)
-    return moment_features(p[None], one)[0][None] * vis[:, None, :]
+    return np.multiply(moment_features(p[None], one)[0][None], vis[:, None, :], out=out)
 
 
 def covariance_from_moments(M: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -165,13 +183,15 @@ def lambda_at(
     """Λ for several α per frame: ``alpha`` (B, K), ``u`` (B, n), ``feats`` (B, 10·c, n) → (B, c, K).
 
     ``feats`` stacks ``c`` point sets sharing the weights (e.g. now and at rest).
-    Evaluated in chunks of frames so that the (chunk, n, K) weights stay in cache.
+    Evaluated in chunks of ``CHUNK // K`` frames so that the (chunk, n, K) weights
+    stay in cache without a Python loop over a few frames at a time.
     """
     B, K = alpha.shape
     c = feats.shape[1] // 10
     out = np.empty((B, c, K))
-    for s in range(0, B, CHUNK):
-        e = min(B, s + CHUNK)
+    rows = max(1, CHUNK // max(K, 1))
+    for s in range(0, B, rows):
+        e = min(B, s + rows)
         w = np.exp(u[s:e, :, None] * -alpha[s:e, None, :])  # (b, n, K)
         M = np.matmul(feats[s:e], w).reshape(e - s, c, 10, K)
         out[s:e] = lambda_from_moments(np.moveaxis(M, 2, 1), n_visible[s:e])
@@ -282,12 +302,20 @@ def minimise_alpha(
     if local.any():
         score = np.where(local, a, np.inf)
         n_keep = min(MAX_LOCAL_MINIMA, grid_points)
-        best = (
-            np.argpartition(score, n_keep - 1, axis=1)[:, :n_keep]
-            if n_keep < grid_points
-            else np.broadcast_to(np.arange(grid_points), score.shape)
-        )
-        keep = np.isfinite(np.take_along_axis(score, best, axis=1))
+        # the columns of the (at most) n_keep lowest local minima: rows with no more
+        # minima than that (nearly all) take them all, the others partition
+        many = local.sum(axis=1) > n_keep
+        fr, col = np.nonzero(local & ~many[:, None])  # row-major: each row's minima in order
+        starts = np.searchsorted(fr, np.arange(T))
+        rank = np.arange(len(fr)) - starts[fr]  # 0, 1, … within each row
+        best = np.zeros((T, n_keep), dtype=np.intp)
+        best[fr, rank] = col
+        if many.any():
+            best[many] = np.argpartition(score[many], n_keep - 1, axis=1)[:, :n_keep]
+        keep = np.zeros((T, n_keep), dtype=bool)
+        keep[fr, rank] = True
+        keep &= np.isfinite(np.take_along_axis(score, best, axis=1))
+        keep[many] = np.isfinite(np.take_along_axis(score[many], best[many], axis=1))
         fr, slot = np.nonzero(keep)
         k = best[fr, slot]
         lo, hi = grid[np.maximum(k - 1, 0)], grid[np.minimum(k + 1, grid_points - 1)]

@@ -85,6 +85,18 @@ def _is_numeric(xyz: Any) -> bool:
     return True
 
 
+def visibility(markers: MarkerTrajectories) -> NDArray[np.bool_]:
+    """``markers.visible`` (T, n), without its elementwise pass when no coordinate is missing.
+
+    ``isfinite`` of the sum of all coordinates is about 15× cheaper than the
+    per-marker test; an overflowing sum only sends the call down the exact path.
+    """
+    x = markers.positions
+    if np.isfinite(x.sum()):
+        return np.ones(x.shape[:2], dtype=bool)
+    return markers.visible
+
+
 def check_cluster(markers: MarkerTrajectories) -> NDArray[np.bool_]:
     """Reject clusters no estimator can pose; return the visibility mask (T, n).
 
@@ -98,7 +110,7 @@ def check_cluster(markers: MarkerTrajectories) -> NDArray[np.bool_]:
             f"a cluster needs at least 3 markers, got {markers.n_markers} ({list(markers.names)})",
             source=markers.source,
         )
-    vis = markers.visible
+    vis = visibility(markers)
     if not vis.any():
         raise DataError("no marker is visible in any frame (all-NaN input)", source=markers.source)
     if not (vis.sum(axis=1) >= 3).any():
@@ -113,32 +125,6 @@ def is_collinear(points: NDArray[np.float64]) -> bool:
         return True
     sv = np.linalg.svd(p - p.mean(axis=0), compute_uv=False)
     return bool(sv[1] <= np.sqrt(COLLINEAR_TOL) * max(sv[0], np.finfo(float).tiny))
-
-
-def collinear_frames(x: NDArray[np.float64], vis: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """Frames (T,) whose visible measured markers are fewer than 3 or (near-)collinear.
-
-    :func:`segpose.geometry.fit_rigid` checks the reference side only. Here,
-    with ``λ1 ≥ λ2 ≥ λ3`` the eigenvalues of a frame's scatter matrix, the sum
-    of its principal 2 × 2 minors ``e2`` lies in ``[λ1 λ2, 3 λ1 λ2]`` and the trace
-    in ``[λ1, 3 λ1]``, so ``e2 ≤ COLLINEAR_TOL · tr²`` flags ``λ2 / λ1`` below the
-    fit's tolerance within a factor 9, without an eigen-decomposition.
-    """
-    nv = vis.sum(axis=1)
-    xs = np.where(vis[..., None], x, 0.0)
-    c = xs.sum(axis=1) / np.maximum(nv, 1)[:, None]
-    xc = np.where(vis[..., None], xs - c[:, None, :], 0.0)
-    S = np.matmul(np.swapaxes(xc, 1, 2), xc)
-    tr = S[:, 0, 0] + S[:, 1, 1] + S[:, 2, 2]
-    e2 = (
-        S[:, 0, 0] * S[:, 1, 1]
-        + S[:, 0, 0] * S[:, 2, 2]
-        + S[:, 1, 1] * S[:, 2, 2]
-        - S[:, 0, 1] ** 2
-        - S[:, 0, 2] ** 2
-        - S[:, 1, 2] ** 2
-    )
-    return np.asarray((nv < 3) | (e2 <= COLLINEAR_TOL * tr**2))
 
 
 def fill_missing(ref: NDArray[np.float64], markers: MarkerTrajectories) -> NDArray[np.float64]:

@@ -29,7 +29,7 @@ from ._pct_objective import (
     moment_features,
     rest_moment_features,
 )
-from ._reference import reference_configuration, validate_reference_params
+from ._reference import reference_configuration, validate_reference_params, visibility
 
 TRACKING = ("previous", "rigid_fit")
 #: Frames solved together (bounds the memory of the (frames, 20, n) moment features).
@@ -158,7 +158,9 @@ class PCTEstimator(PoseEstimator):
         """Weights, α, F and the eigen-decompositions now and at rest for frames that can be posed."""
         u, R_fit = displacement_scores(p, x, vis)
         # moment features now and at rest (same weights for both, see _pct_objective)
-        feats = np.concatenate([moment_features(x, vis), rest_moment_features(p, vis)], axis=1)
+        feats = np.empty((x.shape[0], 20, x.shape[1]))
+        moment_features(x, vis, out=feats[:, :10])
+        rest_moment_features(p, vis, out=feats[:, 10:])
         alpha, gap = minimise_alpha(
             u, feats, nv, scale, float(self.alpha_max), int(self.grid_points)
         )
@@ -183,7 +185,7 @@ class PCTEstimator(PoseEstimator):
         p = ref - centroid
         x = markers.positions
         T = markers.n_frames
-        vis = markers.visible
+        vis = visibility(markers)
         nv = vis.sum(axis=1).astype(float)
 
         # Rest at the rest weights, per visibility pattern (few): collinearity of the
@@ -224,14 +226,19 @@ class PCTEstimator(PoseEstimator):
         Rp = np.matmul(np.matmul(A, SIGNED_PERMUTATIONS[index]), np.swapaxes(B, 1, 2))  # R(t) R(0)ᵀ
 
         # Translation: weighted centre of mass of the rest configuration → of the frame.
-        xs = np.where(vis_p[..., None], x[pos], 0.0)
+        all_visible = bool(vis_p.all())
+        xs = x[pos] if all_visible else np.where(vis_p[..., None], x[pos], 0.0)
         wsum = w.sum(axis=1)[:, None]
         com_now = np.matmul(w[:, None, :], xs)[:, 0] / wsum
         com_rest = (w @ p) / wsum
-        d = com_now - np.matmul(Rp, com_rest[:, :, None])[:, :, 0]
-        fitted = np.matmul(p[None], np.swapaxes(Rp, 1, 2)) + d[:, None, :]
-        sq = np.where(vis_p, ((fitted - xs) ** 2).sum(axis=2), 0.0)
-        rms = np.sqrt(sq.sum(axis=1) / nv_p) * unit_scale(markers.units, "mm")
+        d = com_now - np.einsum("tij,tj->ti", Rp, com_rest)
+        resid = np.matmul(p, np.ascontiguousarray(np.swapaxes(Rp, 1, 2)))  # contiguous: faster
+        resid += d[:, None, :]
+        resid -= xs
+        if not all_visible:
+            resid[~vis_p] = 0.0
+        flat = resid.reshape(len(pos), -1)
+        rms = np.sqrt(np.einsum("ti,ti->t", flat, flat) / nv_p) * unit_scale(markers.units, "mm")
 
         R = np.full((T, 3, 3), np.nan)
         D = np.full((T, 3), np.nan)
@@ -247,7 +254,7 @@ class PCTEstimator(PoseEstimator):
             "F": per_frame(gap**2, np.nan),
             "lambda0": per_frame(lam0, np.nan),
             "residual_mm": per_frame(rms, np.nan),
-            "n_markers": vis.sum(axis=1),
+            "n_markers": vis.sum(axis=1) if not vis.all() else np.full(T, vis.shape[1]),
             "handedness_fixed": per_frame(fixed_now, False),
             "axes_flipped": per_frame(flags["axes_flipped"], 0),
             "axes_reordered": per_frame(flags["axes_reordered"], False),

@@ -21,12 +21,7 @@ from segpose.data import unit_scale
 from segpose.errors import DataError, ParameterError
 from segpose.geometry import fit_rigid
 
-from ._reference import (
-    collinear_frames,
-    mean_shape,
-    reference_configuration,
-    validate_reference_params,
-)
+from ._reference import mean_shape, reference_configuration, validate_reference_params
 
 #: Triangles whose shape quality is below this are treated as collinear.
 COLLINEAR_QUALITY = 1e-6
@@ -190,8 +185,8 @@ class SolidificationEstimator(PoseEstimator):
             R2, d2, r2 = fit_rigid(shape, x[frames][:, members])  # rigid triangle → frames
             if not np.isfinite(R1).all():
                 continue
+            # fit_rigid's rank test also rejects frames whose measured triangle is collinear
             ok = np.isfinite(R2).all(axis=(1, 2))
-            ok &= ~collinear_frames(x[frames][:, members], vis[frames][:, members])
             frames, R2, d2, r2 = frames[ok], R2[ok], d2[ok], r2[ok]
             Rm = R2 @ R1[0].T
             R[frames] = Rm

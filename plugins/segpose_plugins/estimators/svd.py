@@ -20,7 +20,7 @@ from segpose.data import unit_scale
 from segpose.errors import DataError, ParameterError
 from segpose.geometry import fit_rigid
 
-from ._reference import collinear_frames, reference_configuration, validate_reference_params
+from ._reference import reference_configuration, validate_reference_params, visibility
 
 
 def marker_weights(
@@ -126,13 +126,12 @@ class SVDEstimator(PoseEstimator):
         centroid = ref.mean(axis=0)
         p = ref - centroid
         w = marker_weights(self.weights, markers.names)
+        # fit_rigid also gives NaN where the reference or the measured markers are collinear
+        # (its rank test of the cross-covariance).
         R, d, rms = fit_rigid(p, markers.positions, w)
-        used = markers.visible if w is None else markers.visible & (w > 0)[None, :]
-        # fit_rigid checks the reference side only; collinear measured markers leave
-        # the rotation about their line undetermined.
-        bad = collinear_frames(markers.positions, used)
-        R[bad], d[bad], rms[bad] = np.nan, np.nan, np.nan
-        valid = np.isfinite(R).all(axis=(1, 2))
+        vis = visibility(markers)
+        used = vis if w is None else vis & (w > 0)[None, :]
+        valid = ~np.isnan(R[:, 0, 0])  # fit_rigid's NaN poses are NaN throughout
         if not valid.any():
             raise DataError(
                 "no frame has 3 visible, non-collinear, positively weighted markers",

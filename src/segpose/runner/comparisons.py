@@ -1,0 +1,297 @@
+"""Comparisons between methods: the F-test of eq. 10's dispersions and paired tests of E%.
+
+For every compared pair of methods, per unit (trial × cluster), pooled over repeated trials,
+and across units for ``compare.unit_measures``; ``p_corrected`` corrects every finite p of
+the table as one family (docs/runner.md lists the columns and rules).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+COMPARISON_COLUMNS = (
+    "test",
+    "cell_a",
+    "cell_b",
+    "statistic",
+    "df1",
+    "df2",
+    "p",
+    "p_corrected",
+    "critical",
+    "significant",
+    "effect",
+    "measure",
+    "level",
+    "significant_corrected",
+    "p_one_sided",
+    "mean_diff",
+    "ci_low",
+    "ci_high",
+    "n",
+    "method_a",
+    "method_b",
+    "dataset",
+    "trial",
+    "cluster",
+    "note",
+)
+
+
+def _row(**kw: Any) -> dict[str, Any]:
+    base: dict[str, Any] = dict.fromkeys(COMPARISON_COLUMNS, math.nan)
+    base.update(note="", significant=False, significant_corrected=False)
+    base.update(kw)
+    return base
+
+
+def _f_row(
+    s_a: float, n_a: float, s_b: float, n_b: float, conf: float, **kw: Any
+) -> dict[str, Any]:
+    from ..analysis import f_test_dispersion
+
+    if not all(math.isfinite(v) for v in (s_a, n_a, s_b, n_b)) or min(n_a, n_b) < 3 or s_b == 0:
+        return _row(**kw, note="too few paired apexes (n < 3) or zero dispersion")
+    r = f_test_dispersion(s_a, int(n_a), s_b, int(n_b), confidence=conf)
+    return _row(
+        **kw,
+        statistic=r["statistic"],
+        df1=r["df1"],
+        df2=r["df2"],
+        p=r["p"],
+        p_one_sided=r["p_one_sided"],
+        critical=r["critical"],
+        significant=bool(r["significant"]),
+        n=min(n_a, n_b),
+    )
+
+
+def _paired_rows(
+    test: str, e_a: np.ndarray, e_b: np.ndarray, conf: float, alpha: float, **kw: Any
+) -> dict[str, Any]:
+    from scipy import stats
+
+    from ..analysis import paired_t_test, wilcoxon_test
+
+    ok = np.isfinite(e_a) & np.isfinite(e_b)
+    if ok.sum() < 3:
+        return _row(test=test, **kw, n=float(ok.sum()), note="fewer than 3 pairs")
+    if test == "paired_t":
+        r = paired_t_test(e_a, e_b, confidence=conf)
+        crit = float(stats.t.ppf(1 - (1 - conf) / 2, r["df"]))
+        return _row(
+            test=test,
+            **kw,
+            statistic=r["statistic"],
+            df1=r["df"],
+            p=r["p"],
+            critical=crit,
+            significant=bool(r["p"] < 1 - conf),
+            effect=r["effect"],
+            mean_diff=r["mean_diff"],
+            ci_low=r["ci_low"],
+            ci_high=r["ci_high"],
+            n=r["n"],
+        )
+    r = wilcoxon_test(e_a, e_b)
+    return _row(
+        test=test,
+        **kw,
+        statistic=r["statistic"],
+        p=r["p"],
+        effect=r["effect"],
+        significant=bool(r["p"] < alpha),
+        n=r["n"],
+        mean_diff=float(np.mean(e_a[ok] - e_b[ok])),
+    )
+
+
+ApexIndex = dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]
+
+
+def _apex_index(ap: pd.DataFrame) -> ApexIndex:
+    """``(cell, kind)`` → (apex numbers k, E%), built once for all the comparisons."""
+    out: ApexIndex = {}
+    if ap.empty:
+        return out
+    for (cell, kind), g in ap.groupby(["cell", "kind"], sort=False):
+        out[(str(cell), str(kind))] = (g["k"].to_numpy(int), g["e_pct"].to_numpy(float))
+    return out
+
+
+def _pairs(index: ApexIndex, cell_a: str, cell_b: str, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """E% of two cells at the same true apexes (matched on kind and k)."""
+    empty = (np.array([], dtype=int), np.array([]))
+    k_a, e_a = index.get((cell_a, kind), empty)
+    k_b, e_b = index.get((cell_b, kind), empty)
+    _, ia, ib = np.intersect1d(k_a, k_b, assume_unique=True, return_indices=True)
+    return e_a[ia], e_b[ib]
+
+
+def comparisons_table(
+    cells: pd.DataFrame, apexes: pd.DataFrame, plan: dict[str, Any]
+) -> pd.DataFrame:
+    """The comparisons of ``plan["compare"]`` on every unit (trial × cluster) and pooled.
+
+    Per unit: the F-test of eq. 10's dispersions (maxima and minima) and the paired
+    tests of E% (eq. 9) over the same true apexes. Pooled over the trials of one
+    dataset that differ only by seed (``level="pooled"``): F on the pooled
+    dispersion (s² averaged with weights n − 2, df = Σ(n − 2)) and paired tests on
+    all apex pairs. ``p_corrected`` corrects every finite ``p`` of the table as one
+    family with ``compare.correction``.
+    """
+    from ..analysis import correct_pvalues
+
+    spec = plan["compare"]
+    ok = cells[cells["status"] == "ok"].set_index("cell")
+    index = _apex_index(apexes)
+    rows: list[dict[str, Any]] = []
+    for comp in spec["comparisons"]:
+        a_m, b_m, tests = comp["a"], comp["b"], comp["tests"]
+        ca = cells[(cells["method"] == a_m) & (cells["status"] == "ok")]
+        for pool, group in ca.groupby("pool", sort=False):
+            pooled: dict[str, list[Any]] = {"f_max": [], "f_min": [], "e_max": [], "e_min": []}
+            units = 0
+            for _, ra in group.iterrows():
+                cell_b = f"{ra['unit']}/{b_m}"
+                if cell_b not in ok.index:
+                    continue
+                rb: Any = ok.loc[cell_b]
+                units += 1
+                kw = dict(
+                    level="trial",
+                    cell_a=ra["cell"],
+                    cell_b=cell_b,
+                    method_a=a_m,
+                    method_b=b_m,
+                    dataset=ra["dataset"],
+                    trial=ra["trial"],
+                    cluster=ra["cluster"],
+                )
+                # A unit whose truth has no angle has no apex measure: no row for it.
+                has_angle = any(
+                    (c, k) in index for c in (ra["cell"], cell_b) for k in ("max", "min")
+                )
+                for kind in ("max", "min") if has_angle else ():
+                    s_a, n_a = float(ra[f"s_{kind}_hz"]), float(ra[f"n_{kind}"])
+                    s_b, n_b = float(rb[f"s_{kind}_hz"]), float(rb[f"n_{kind}"])
+                    pooled[f"f_{kind}"].append((s_a, n_a, s_b, n_b))
+                    if "f_dispersion" in tests:
+                        rows.append(
+                            _f_row(
+                                s_a,
+                                n_a,
+                                s_b,
+                                n_b,
+                                spec["f_confidence"],
+                                test="f_dispersion",
+                                measure=f"s_{kind}_hz",
+                                **kw,
+                            )
+                        )
+                    e_a, e_b = _pairs(index, ra["cell"], cell_b, kind)
+                    pooled[f"e_{kind}"].append((e_a, e_b))
+                    for t in ("paired_t", "wilcoxon"):
+                        if t in tests:
+                            rows.append(
+                                _paired_rows(
+                                    t,
+                                    e_a,
+                                    e_b,
+                                    spec["t_confidence"],
+                                    spec["alpha"],
+                                    measure=f"e_pct_{kind}",
+                                    **kw,
+                                )
+                            )
+            if units < 2 or not pooled["f_max"]:
+                continue
+            first = group.iloc[0]
+            kw = dict(
+                level="pooled",
+                cell_a=f"{pool}/{a_m}",
+                cell_b=f"{pool}/{b_m}",
+                method_a=a_m,
+                method_b=b_m,
+                dataset=str(pool).rsplit("/", 1)[0],
+                trial=f"{units} trials",
+                cluster=first["cluster"],
+            )
+            for kind in ("max", "min"):
+                if "f_dispersion" in tests:
+                    rows.append(
+                        _pooled_f(
+                            pooled[f"f_{kind}"],
+                            spec["f_confidence"],
+                            test="f_dispersion",
+                            measure=f"s_{kind}_hz",
+                            **kw,
+                        )
+                    )
+                e_a = np.concatenate([p[0] for p in pooled[f"e_{kind}"]])
+                e_b = np.concatenate([p[1] for p in pooled[f"e_{kind}"]])
+                for t in ("paired_t", "wilcoxon"):
+                    if t in tests:
+                        rows.append(
+                            _paired_rows(
+                                t,
+                                e_a,
+                                e_b,
+                                spec["t_confidence"],
+                                spec["alpha"],
+                                measure=f"e_pct_{kind}",
+                                **kw,
+                            )
+                        )
+        # Units (trial × cluster) as replicates: one value per unit and method, paired by unit.
+        okb = cells[(cells["method"] == b_m) & (cells["status"] == "ok")].set_index("unit")
+        paired_units = ca[ca["unit"].isin(okb.index)]
+        for measure in spec.get("unit_measures", []):
+            v_a = paired_units[measure].to_numpy(float)
+            v_b = okb.loc[paired_units["unit"], measure].to_numpy(float)
+            kw = dict(
+                level="units",
+                cell_a=f"*/{a_m}",
+                cell_b=f"*/{b_m}",
+                method_a=a_m,
+                method_b=b_m,
+                dataset="*",
+                trial=f"{int((np.isfinite(v_a) & np.isfinite(v_b)).sum())} units",
+                cluster="*",
+            )
+            for t in ("paired_t", "wilcoxon"):
+                if t in tests:
+                    rows.append(
+                        _paired_rows(
+                            t, v_a, v_b, spec["t_confidence"], spec["alpha"], measure=measure, **kw
+                        )
+                    )
+    df = pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS))
+    if not df.empty:
+        p = df["p"].to_numpy(float)
+        fin = np.isfinite(p)
+        corrected = np.full(p.shape, np.nan)
+        if fin.any():
+            corrected[fin] = correct_pvalues(p[fin], spec["correction"])
+        df["p_corrected"] = corrected
+        df["significant_corrected"] = np.isfinite(corrected) & (corrected < spec["alpha"])
+        df["significant"] = df["significant"].astype(bool)
+    return df
+
+
+def _pooled_f(
+    parts: list[tuple[float, float, float, float]], conf: float, **kw: Any
+) -> dict[str, Any]:
+    """F-test on dispersions pooled over trials: s² weighted by the degrees of freedom n − 2."""
+    good = [p for p in parts if all(math.isfinite(v) for v in p) and min(p[1], p[3]) >= 3]
+    if not good:
+        return _row(**kw, note="no trial with n ≥ 3")
+    df_a = sum(p[1] - 2 for p in good)
+    df_b = sum(p[3] - 2 for p in good)
+    s_a = math.sqrt(sum((p[1] - 2) * p[0] ** 2 for p in good) / df_a)
+    s_b = math.sqrt(sum((p[3] - 2) * p[2] ** 2 for p in good) / df_b)
+    return _f_row(s_a, df_a + 2, s_b, df_b + 2, conf, **kw)

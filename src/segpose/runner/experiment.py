@@ -1,0 +1,450 @@
+"""Experiment files: TOML loading, validation and grid expansion.
+
+An experiment file has the sections ``[experiment]``, ``[[dataset]]``,
+``[[prefilter]]``, ``[[estimator]]``, ``[compare]`` and ``[report]`` (see
+``docs/runner.md``). Every mistake raises one
+:class:`~segpose.errors.ExperimentError` whose message starts with the file and
+the key, e.g. ``demo.toml: prefilter[1].params.cutoff_hz: ...``.
+
+Grid rule
+---------
+A list-valued parameter expands to a grid (the Cartesian product over every
+list-valued parameter of one entry, keys in sorted order, values in the order
+written). A parameter that is itself vector-valued (its annotation names a
+sequence/array type, or its default is a list or tuple: e.g. ``angle_axis``)
+takes a flat list as one value; a list *of lists* is its grid. Tables
+(``{...}``) are never expanded.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..base import Component
+from ..errors import ExperimentError, SegposeError
+from ..registry import get_registry
+from .params import PATH_PARAMS, expand_env, expand_grid, is_vector_param
+
+KINDS = ("dataset", "prefilter", "estimator")
+TESTS = ("f_dispersion", "paired_t", "wilcoxon")
+CORRECTIONS = ("holm", "fdr_bh", "bonferroni", "none")
+#: Cell measures that ``compare.unit_measures`` may test across units (trial × cluster).
+UNIT_MEASURES = (
+    "rms_deg",
+    "max_err_deg",
+    "smoothness_deg",
+    "e_pct_max_mean",
+    "e_pct_min_mean",
+    "orientation_rms_deg",
+    "orientation_max_deg",
+    "position_rms_mm",
+    "position_max_mm",
+)
+_TOP_KEYS = {"experiment", *KINDS, "compare", "report", "joint"}
+_EXPERIMENT_KEYS = {"name", "seed", "description", "reference_frame", "periods"}
+_ENTRY_KEYS = {"plugin", "params", "clusters"}
+_COMPARE_KEYS = {
+    "baseline",
+    "pairs",
+    "tests",
+    "correction",
+    "f_confidence",
+    "t_confidence",
+    "alpha",
+    "unit_measures",
+}
+
+
+@dataclass(frozen=True)
+class PluginSpec:
+    """One configured plugin of an experiment (one grid point of one entry).
+
+    Attributes
+    ----------
+    kind, plugin : str
+        Plugin kind and registry name.
+    key : str
+        Where it comes from in the file, e.g. ``prefilter[1]``.
+    params : dict
+        The parameters as written (after grid expansion and seed injection);
+        they define the label and the cell key.
+    resolved : dict
+        The parameters given to the plugin (paths made absolute).
+    label : str
+        The plugin's deterministic label (``kalman[order=2]``).
+    clusters : tuple of str or None
+        Datasets only: the clusters to estimate (None = every cluster).
+    """
+
+    kind: str
+    plugin: str
+    key: str
+    params: dict[str, Any]
+    resolved: dict[str, Any]
+    label: str
+    clusters: tuple[str, ...] | None = None
+
+    def build(self) -> Component:
+        """A validated instance of the plugin with the resolved parameters."""
+        return get_registry().create(self.kind, self.plugin, **self.resolved)
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """A pair of methods (``prefilter.label/estimator.label``) and the tests to run on it."""
+
+    a: str
+    b: str
+    tests: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class CompareSpec:
+    """The ``[compare]`` section: which method pairs, which tests, which correction."""
+
+    comparisons: tuple[Comparison, ...] = ()
+    correction: str = "holm"
+    f_confidence: float = 0.99
+    t_confidence: float = 0.95
+    alpha: float = 0.05
+    unit_measures: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A validated experiment: every plugin entry expanded to its grid points."""
+
+    name: str
+    seed: int
+    path: Path
+    text: str
+    datasets: tuple[PluginSpec, ...]
+    prefilters: tuple[PluginSpec, ...]
+    estimators: tuple[PluginSpec, ...]
+    compare: CompareSpec
+    reference_frame: int | None = None
+    periods: str = "centred"
+    description: str = ""
+    report: dict[str, Any] = field(default_factory=dict)
+    joints: tuple[dict[str, str], ...] = ()
+
+    @property
+    def methods(self) -> list[str]:
+        """Every ``prefilter.label/estimator.label`` of the matrix, in file order."""
+        return [f"{p.label}/{e.label}" for p in self.prefilters for e in self.estimators]
+
+
+def _fail(path: Path, key: str, message: str) -> ExperimentError:
+    return ExperimentError(f"{path}: {key}: {message}")
+
+
+def _resolve_paths(params: dict[str, Any], base: Path, path: Path, key: str) -> dict[str, Any]:
+    """Dataset parameters with path-like strings made absolute, relative to ``base``."""
+    out = dict(params)
+    for name in PATH_PARAMS:
+        v = out.get(name)
+        if not isinstance(v, str):
+            continue
+        try:
+            v = expand_env(v)
+        except KeyError as exc:
+            raise _fail(
+                path, f"{key}.params.{name}", f"environment variable {exc} is not set"
+            ) from None
+        p = Path(v).expanduser()
+        candidate = p if p.is_absolute() else base / p
+        # ``truth`` may also name a channel (e.g. a C3D analog); only path-looking values move.
+        if name == "path" or candidate.exists() or "/" in v or p.suffix:
+            out[name] = str(candidate.resolve())
+    return out
+
+
+def _label(cls: type[Component], params: dict[str, Any]) -> str:
+    obj = cls.__new__(cls)
+    for k, v in params.items():
+        setattr(obj, k, v)
+    for k, default in cls.param_defaults().items():
+        if k not in params:
+            setattr(obj, k, default)
+    return obj.label
+
+
+def _entries(
+    doc: dict[str, Any], kind: str, path: Path, seed: int, base: Path
+) -> tuple[PluginSpec, ...]:
+    from .cells import derive_seed
+
+    raw = doc.get(kind, [] if kind != "prefilter" else [{"plugin": "none"}])
+    if not isinstance(raw, list) or not all(isinstance(e, dict) for e in raw):
+        raise _fail(
+            path, kind, f"must be an array of tables ([[{kind}]]), got {type(raw).__name__}"
+        )
+    if not raw:
+        raise _fail(path, kind, f"at least one [[{kind}]] entry is required")
+    registry = get_registry()
+    specs: list[PluginSpec] = []
+    for i, entry in enumerate(raw):
+        key = f"{kind}[{i}]"
+        unknown = sorted(set(entry) - _ENTRY_KEYS - set())
+        if kind != "dataset" and "clusters" in entry:
+            unknown.append("clusters")
+        if unknown:
+            raise _fail(
+                path,
+                f"{key}.{unknown[0]}",
+                "unknown key; allowed: plugin, params"
+                + (", clusters" if kind == "dataset" else ""),
+            )
+        name = entry.get("plugin")
+        if not isinstance(name, str) or not name:
+            raise _fail(path, f"{key}.plugin", "required: the name of a registered plugin")
+        try:
+            cls = registry.get(kind, name)
+        except SegposeError as exc:
+            raise _fail(path, f"{key}.plugin", str(exc)) from None
+        params = entry.get("params", {})
+        if not isinstance(params, dict):
+            raise _fail(path, f"{key}.params", "must be a table, e.g. params = { order = 2 }")
+        allowed = cls._param_names()
+        for p in sorted(params):
+            if p not in allowed:
+                raise _fail(
+                    path, f"{key}.params.{p}", f"unknown parameter; {name} accepts {allowed}"
+                )
+        clusters: tuple[str, ...] | None = None
+        if "clusters" in entry:
+            c = entry["clusters"]
+            if not isinstance(c, list) or not c or not all(isinstance(x, str) for x in c):
+                raise _fail(path, f"{key}.clusters", "must be a non-empty list of cluster names")
+            clusters = tuple(c)
+        vector = frozenset(p for p in allowed if is_vector_param(cls, p))
+        for j, point in enumerate(expand_grid(params, vector)):
+            if "seed" in allowed and "seed" not in point:
+                # The experiment's seed decides every unset plugin seed (same for all grid points
+                # of one entry, so that the grid is a paired design).
+                point["seed"] = derive_seed(seed, key) % 1_000_000  # short, readable labels
+            resolved = _resolve_paths(point, base, path, key) if kind == "dataset" else point
+            try:
+                registry.create(kind, name, **resolved)
+            except SegposeError as exc:
+                bad = getattr(exc, "parameter", None)
+                where = f"{key}.params.{bad}" if bad else f"{key}.params"
+                raise _fail(path, where, f"{exc} (grid point {j}: {point})") from None
+            except Exception as exc:
+                raise _fail(path, f"{key}.params", f"{type(exc).__name__}: {exc}") from None
+            specs.append(PluginSpec(kind, name, key, point, resolved, _label(cls, point), clusters))
+    labels = [s.label for s in specs]
+    for lab in labels:
+        if labels.count(lab) > 1:
+            raise _fail(path, kind, f"two entries give the same {kind} {lab!r}")
+    return tuple(specs)
+
+
+def _compare(doc: dict[str, Any], path: Path, methods: list[str]) -> CompareSpec:
+    c = doc.get("compare", {})
+    if not isinstance(c, dict):
+        raise _fail(path, "compare", "must be a table")
+    for k in sorted(c):
+        if k not in _COMPARE_KEYS:
+            raise _fail(path, f"compare.{k}", f"unknown key; allowed: {sorted(_COMPARE_KEYS)}")
+    tests = c.get("tests", ["f_dispersion", "paired_t"])
+    if not isinstance(tests, list) or any(t not in TESTS for t in tests):
+        raise _fail(path, "compare.tests", f"must be a list among {list(TESTS)}, got {tests!r}")
+    correction = c.get("correction", "holm")
+    if correction not in CORRECTIONS:
+        raise _fail(
+            path, "compare.correction", f"must be one of {list(CORRECTIONS)}, got {correction!r}"
+        )
+    conf: dict[str, float] = {}
+    for k, default in (("f_confidence", 0.99), ("t_confidence", 0.95), ("alpha", 0.05)):
+        v = c.get(k, default)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < 1:
+            raise _fail(path, f"compare.{k}", f"must be a number between 0 and 1, got {v!r}")
+        conf[k] = float(v)
+
+    unit_measures = c.get("unit_measures", [])
+    if not isinstance(unit_measures, list) or any(m not in UNIT_MEASURES for m in unit_measures):
+        raise _fail(
+            path,
+            "compare.unit_measures",
+            f"must be a list among {list(UNIT_MEASURES)}, got {unit_measures!r}",
+        )
+
+    def method(value: Any, key: str) -> str:
+        if not isinstance(value, str) or value not in methods:
+            raise _fail(
+                path, key, f"{value!r} is not a method of this experiment; methods: {methods}"
+            )
+        return value
+
+    pairs: list[Comparison] = []
+    if "baseline" in c and "pairs" in c:
+        raise _fail(path, "compare", "give either baseline or pairs, not both")
+    if "baseline" in c:
+        base = method(c["baseline"], "compare.baseline")
+        pairs = [Comparison(m, base, tuple(tests)) for m in methods if m != base]
+    for i, pair in enumerate(c.get("pairs", [])):
+        key = f"compare.pairs[{i}]"
+        if isinstance(pair, list) and len(pair) == 2:
+            pairs.append(Comparison(method(pair[0], key), method(pair[1], key), tuple(tests)))
+        elif isinstance(pair, dict) and {"a", "b"} <= set(pair) <= {"a", "b", "tests"}:
+            t = pair.get("tests", tests)
+            if not isinstance(t, list) or any(x not in TESTS for x in t):
+                raise _fail(path, f"{key}.tests", f"must be a list among {list(TESTS)}")
+            pairs.append(Comparison(method(pair["a"], key), method(pair["b"], key), tuple(t)))
+        else:
+            raise _fail(
+                path, key, 'must be ["method_a", "method_b"] or { a = ..., b = ..., tests = [...] }'
+            )
+    return CompareSpec(
+        tuple(pairs),
+        correction,
+        conf["f_confidence"],
+        conf["t_confidence"],
+        conf["alpha"],
+        tuple(unit_measures),
+    )
+
+
+def _joints(doc: dict[str, Any], path: Path) -> tuple[dict[str, str], ...]:
+    raw = doc.get("joint", [])
+    if not isinstance(raw, list) or not all(isinstance(j, dict) for j in raw):
+        raise _fail(path, "joint", "must be an array of tables ([[joint]])")
+    out = []
+    for i, j in enumerate(raw):
+        key = f"joint[{i}]"
+        for k in sorted(j):
+            if k not in ("name", "proximal", "distal", "sequence"):
+                raise _fail(
+                    path, f"{key}.{k}", "unknown key; allowed: distal, name, proximal, sequence"
+                )
+        for k in ("name", "proximal", "distal"):
+            if not isinstance(j.get(k), str) or not j[k]:
+                raise _fail(path, f"{key}.{k}", "required: a non-empty string")
+        seq = j.get("sequence", "ZXY")
+        if (
+            not isinstance(seq, str)
+            or len(seq) != 3
+            or not (seq.isupper() or seq.islower())
+            or set(seq.lower()) - set("xyz")
+        ):
+            raise _fail(
+                path, f"{key}.sequence", f"3 letters of xyz, all upper or lower case, got {seq!r}"
+            )
+        out.append(
+            {"name": j["name"], "proximal": j["proximal"], "distal": j["distal"], "sequence": seq}
+        )
+    return tuple(out)
+
+
+def parse_experiment(
+    text: str, path: str | Path, *, base_dir: str | Path | None = None
+) -> Experiment:
+    """Validate the TOML ``text`` of an experiment file (``path`` is used in messages).
+
+    Parameters
+    ----------
+    text : str
+        The file's content.
+    path : path-like
+        The file it came from (errors name it).
+    base_dir : path-like, optional
+        Directory relative paths are resolved against (default: the file's directory).
+    """
+    path = Path(path)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise _fail(path, "(syntax)", f"not valid TOML: {exc}") from None
+    for k in sorted(doc):
+        if k not in _TOP_KEYS:
+            raise _fail(path, k, f"unknown section; allowed: {sorted(_TOP_KEYS)}")
+    exp = doc.get("experiment", {})
+    if not isinstance(exp, dict):
+        raise _fail(path, "experiment", "must be a table ([experiment])")
+    for k in sorted(exp):
+        if k not in _EXPERIMENT_KEYS:
+            raise _fail(
+                path, f"experiment.{k}", f"unknown key; allowed: {sorted(_EXPERIMENT_KEYS)}"
+            )
+    name = exp.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        raise _fail(path, "experiment.name", "must be a non-empty string")
+    seed = exp.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise _fail(path, "experiment.seed", f"must be a non-negative integer, got {seed!r}")
+    ref = exp.get("reference_frame")
+    if ref is not None and (isinstance(ref, bool) or not isinstance(ref, int) or ref < 0):
+        raise _fail(path, "experiment.reference_frame", f"must be a frame index ≥ 0, got {ref!r}")
+    periods = exp.get("periods", "centred")
+    from ..analysis import PERIOD_READINGS
+
+    if periods not in PERIOD_READINGS:
+        raise _fail(
+            path, "experiment.periods", f"must be one of {list(PERIOD_READINGS)} (eq. 8 readings)"
+        )
+    if "dataset" not in doc:
+        raise _fail(path, "dataset", "at least one [[dataset]] entry is required")
+    if "estimator" not in doc:
+        raise _fail(path, "estimator", "at least one [[estimator]] entry is required")
+    base = Path(base_dir) if base_dir is not None else path.resolve().parent
+    datasets = _entries(doc, "dataset", path, seed, base)
+    prefilters = _entries(doc, "prefilter", path, seed, base)
+    estimators = _entries(doc, "estimator", path, seed, base)
+    methods = [f"{p.label}/{e.label}" for p in prefilters for e in estimators]
+    compare = _compare(doc, path, methods)
+    report = doc.get("report", {})
+    if not isinstance(report, dict):
+        raise _fail(path, "report", "must be a table")
+    for k in sorted(report):
+        if k not in ("trial", "clusters", "reported"):
+            raise _fail(path, f"report.{k}", "unknown key; allowed: clusters, reported, trial")
+    for i, r in enumerate(report.get("reported", [])):
+        if not isinstance(r, dict) or "value" not in r or not ("test" in r or "measure" in r):
+            raise _fail(
+                path,
+                f"report.reported[{i}]",
+                "must be a table with `value` and a `test` (+ measure, method_a, method_b) or "
+                "a `measure` (+ method)",
+            )
+    return Experiment(
+        name=name,
+        seed=seed,
+        path=path,
+        text=text,
+        datasets=datasets,
+        prefilters=prefilters,
+        estimators=estimators,
+        compare=compare,
+        reference_frame=ref,
+        periods=periods,
+        description=str(exp.get("description", "")),
+        report=report,
+        joints=_joints(doc, path),
+    )
+
+
+def load_experiment(path: str | Path, *, base_dir: str | Path | None = None) -> Experiment:
+    """Read and validate an experiment file.
+
+    Parameters
+    ----------
+    path : path-like
+        The TOML file.
+    base_dir : path-like, optional
+        Directory relative dataset paths are resolved against (default: the file's directory).
+
+    Raises
+    ------
+    ExperimentError
+        Naming the file and the key, for any invalid content.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ExperimentError(f"{path}: cannot read the experiment file: {exc.strerror}") from None
+    return parse_experiment(text, path, base_dir=base_dir)

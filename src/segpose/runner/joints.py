@@ -1,0 +1,119 @@
+"""Joint angles from two estimated bone poses (e.g. the knee from thigh and shank).
+
+Declared in the experiment file::
+
+    [[joint]]
+    name = "knee"
+    proximal = "*_thigh"      # cluster name or glob pattern
+    distal = "*_shank"
+    sequence = "ZXY"          # Cardan sequence, as scipy (upper case: intrinsic)
+
+For every trial with exactly one cluster matching each pattern, both with a truth pose,
+and every method, the joint rotation ``R_pᵀ · R_d`` (:func:`segpose.kinematics.joint_rotation`)
+of the estimated bone poses is compared with the true one, angle by angle
+(:func:`segpose.kinematics.cardan_angles`). The bone rotations come from the cells'
+stored series (``bone_q*`` and ``true_q*`` quaternion columns), so ``segpose report``
+rebuilds this table without the data.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy.spatial.transform import Rotation
+
+from .store import CellStore
+
+#: Quaternion columns (scalar last, as scipy) of the estimated and true bone rotations.
+BONE_Q = ("bone_qx", "bone_qy", "bone_qz", "bone_qw")
+TRUE_Q = ("true_qx", "true_qy", "true_qz", "true_qw")
+
+
+def quaternion_columns(rotations: np.ndarray, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Rotation matrices (T, 3, 3) as four quaternion columns, NaN where undefined."""
+    q = np.full((rotations.shape[0], 4), np.nan)
+    ok = np.isfinite(rotations).all(axis=(1, 2))
+    if ok.any():
+        q[ok] = Rotation.from_matrix(rotations[ok]).as_quat()
+    return {n: q[:, i] for i, n in enumerate(names)}
+
+
+def _matrices(series: pd.DataFrame, names: tuple[str, ...]) -> np.ndarray:
+    q = series[list(names)].to_numpy(float)
+    out = np.full((len(q), 3, 3), np.nan)
+    ok = np.isfinite(q).all(axis=1)
+    if ok.any():
+        out[ok] = Rotation.from_quat(q[ok]).as_matrix()
+    return out
+
+
+def _match(clusters: list[str], pattern: str) -> str | None:
+    hits = [c for c in clusters if fnmatch.fnmatchcase(c, pattern)]
+    return hits[0] if len(hits) == 1 else None
+
+
+def joint_series(
+    prox: pd.DataFrame, dist: pd.DataFrame, sequence: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """True and estimated Cardan angles (T, 3) in degrees of the joint between two cells."""
+    from ..kinematics import cardan_angles, joint_rotation
+
+    est = joint_rotation(_matrices(prox, BONE_Q), _matrices(dist, BONE_Q))
+    true = joint_rotation(_matrices(prox, TRUE_Q), _matrices(dist, TRUE_Q))
+    return np.degrees(cardan_angles(true, sequence)), np.degrees(cardan_angles(est, sequence))
+
+
+def joints_table(cells: pd.DataFrame, plan: dict[str, Any], store: CellStore) -> pd.DataFrame:
+    """One row per joint × trial × method: RMS and maximum error of each Cardan angle (deg)."""
+    rows = []
+    ok = cells[cells["status"] == "ok"]
+    for spec in plan.get("joints", []):
+        seq = spec["sequence"]
+        for (trial_id, method), g in ok.groupby(["trial_id", "method"], sort=False):
+            clusters = list(g["cluster"])
+            p, d = _match(clusters, spec["proximal"]), _match(clusters, spec["distal"])
+            if p is None or d is None:
+                continue
+            rp = g[g["cluster"] == p].iloc[0]
+            rd = g[g["cluster"] == d].iloc[0]
+            sp = store.series(store.read(rp["key"]) or {})
+            sd = store.series(store.read(rd["key"]) or {})
+            if sp is None or sd is None or not set(BONE_Q) <= set(sp) or not set(BONE_Q) <= set(sd):
+                continue
+            true, est = joint_series(sp, sd, seq)
+            err = (est - true + 180.0) % 360.0 - 180.0  # angle differences in (−180, 180]
+            row: dict[str, Any] = {
+                "joint": spec["name"],
+                "trial": rp["trial"],
+                "trial_id": trial_id,
+                "method": method,
+                "cell_proximal": rp["cell"],
+                "cell_distal": rd["cell"],
+                "sequence": seq,
+                "n_frames": int(np.isfinite(err).all(axis=1).sum()),
+            }
+            for i, axis in enumerate(seq):
+                e = err[:, i]
+                fin = np.isfinite(e)
+                row[f"rms_{axis}_deg"] = (
+                    float(np.sqrt(np.mean(e[fin] ** 2))) if fin.any() else np.nan
+                )
+                row[f"max_{axis}_deg"] = float(np.max(np.abs(e[fin]))) if fin.any() else np.nan
+                row[f"range_true_{axis}_deg"] = (
+                    float(np.ptp(true[np.isfinite(true[:, i]), i])) if fin.any() else np.nan
+                )
+            rows.append(row)
+    base = [
+        "joint",
+        "trial",
+        "trial_id",
+        "method",
+        "cell_proximal",
+        "cell_distal",
+        "sequence",
+        "n_frames",
+    ]
+    return pd.DataFrame(rows) if rows else pd.DataFrame(columns=base)

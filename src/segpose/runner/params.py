@@ -1,0 +1,84 @@
+"""Parameter rules of experiment files: grids, vector-valued parameters, paths and ``${VAR}``.
+
+Grid rule: a list-valued parameter expands to a grid (the Cartesian product over every
+list-valued parameter of one entry, keys sorted, values in the order written). A parameter
+that is itself vector-valued (its annotation names a sequence/array type, or its default is
+a list or tuple: e.g. ``angle_axis``) takes a flat list as one value; a list *of lists* is
+its grid. Tables are never expanded.
+"""
+
+from __future__ import annotations
+
+import inspect
+import itertools
+import os
+import re
+from collections.abc import Mapping
+from typing import Any
+
+from ..base import Component
+
+#: Dataset parameters holding a file or folder path, resolved relative to the experiment file.
+PATH_PARAMS = ("path", "truth")
+_VECTOR_HINTS = ("sequence", "list", "tuple", "arraylike", "ndarray", "iterable")
+_ENV = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?::-([^}]*))?\}")
+
+
+def is_vector_param(cls: type[Component], name: str) -> bool:
+    """True if parameter ``name`` of ``cls`` takes a sequence as one value (see the grid rule)."""
+    try:
+        p = inspect.signature(cls.__init__).parameters[name]
+    except (KeyError, TypeError, ValueError):
+        return False
+    if isinstance(p.default, list | tuple):
+        return True
+    ann = p.annotation
+    text = ann if isinstance(ann, str) else getattr(ann, "__name__", repr(ann))
+    text = str(text).lower()
+    return any(h in text for h in _VECTOR_HINTS)
+
+
+def expand_grid(
+    params: Mapping[str, Any], vector_params: frozenset[str] = frozenset()
+) -> list[dict]:
+    """All grid points of ``params``: the Cartesian product of its list-valued entries.
+
+    Parameters
+    ----------
+    params : mapping
+        Parameter values; a list is a set of alternatives, except for the names in
+        ``vector_params`` whose values are sequences: there only a list of lists is a grid.
+    vector_params : frozenset of str
+        Parameters that take a sequence as one value.
+
+    Returns
+    -------
+    list of dict
+        One dict per grid point, keys sorted, in the order of the Cartesian
+        product (first sorted key varies slowest).
+    """
+    keys = sorted(params)
+    choices: list[list[Any]] = []
+    for k in keys:
+        v = params[k]
+        if isinstance(v, list) and (
+            k not in vector_params or (v and all(isinstance(x, list) for x in v))
+        ):
+            choices.append(list(v))
+        else:
+            choices.append([v])
+    return [dict(zip(keys, combo)) for combo in itertools.product(*choices)]
+
+
+def expand_env(value: str) -> str:
+    """Replace ``${VAR}`` and ``${VAR:-default}`` by the environment's value (or the default)."""
+
+    def sub(m: re.Match[str]) -> str:
+        got = os.environ.get(m.group(1))
+        if got is None:
+            if m.group(2) is None:
+                raise KeyError(m.group(1))
+            return m.group(2)
+        return got
+
+    return _ENV.sub(sub, value)

@@ -1,0 +1,335 @@
+"""Computing cells: one prefiltered trial shared by all its estimators.
+
+The unit of work sent to an executor is a :class:`GroupTask`: one trial and one
+prefilter with every (cluster, estimator) cell still to compute. The prefilter runs
+once on all the trial's markers; each estimator then sees its cluster of the
+prefiltered markers.
+
+The angle convention
+--------------------
+Where the truth is an angle ``θ(t)`` about a lab axis ``a`` (the pendulum's
+encoder), the estimated angle is measured, as in the paper (section 2.1: the
+rotation "multiplied by the rotation ... in the rest position"), from a
+reference frame ``r``::
+
+    θ_est(t) = θ(r) + planar_angle(R(t) · R(r)ᵀ, a)
+
+where ``R`` is the estimator's rotation and ``r`` the experiment's
+``reference_frame`` (default: the first frame where both the pose and the truth
+are defined). ``R(t)·R(r)ᵀ`` is the cluster's lab-frame rotation since frame
+``r`` whatever reference configuration the estimator chose, so every estimator is
+measured the same way. Where the truth is a bone pose, the cluster pose becomes
+a bone pose with :func:`segpose.kinematics.bone_pose` (calibrated at the same
+frame) and is scored with :func:`segpose.analysis.pose_errors`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import importlib.util
+import os
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..data import PoseSeries, Trial
+from ..errors import DataError, SegposeError
+from ..registry import get_registry
+from .cells import Cell, derive_seed
+
+#: Summary columns every cell has (NaN where they do not apply).
+ANGLE_MEASURES = (
+    "rms_deg",
+    "max_err_deg",
+    "lag_ms",
+    "e_pct_max_mean",
+    "e_pct_min_mean",
+    "s_max_hz",
+    "s_min_hz",
+    "n_max",
+    "n_min",
+    "smoothness_deg",
+    "hf_power_ratio",
+)
+POSE_MEASURES = (
+    "orientation_rms_deg",
+    "orientation_max_deg",
+    "position_rms_mm",
+    "position_max_mm",
+)
+APEX_COLUMNS = (
+    "kind",
+    "k",
+    "t_true_s",
+    "theta_true_deg",
+    "t_est_s",
+    "theta_est_deg",
+    "e_pct",
+    "f_true_hz",
+    "f_est_hz",
+)
+
+_LOADED: set[tuple[int, str]] = set()
+
+
+def single_threaded() -> contextlib.AbstractContextManager[Any]:
+    """BLAS/OpenMP limited to one thread (threadpoolctl), on every executor alike.
+
+    N workers then use N cores instead of oversubscribing them, and every executor runs
+    the linear algebra with the same thread count, one condition of bit-identical
+    results. A no-op when threadpoolctl is not installed.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1)
+
+
+def load_plugin_module(spec: str) -> Any:
+    """Import a plugin module (a dotted name, or a path to a ``.py`` file) and register it.
+
+    Used by ``segpose run --plugin`` for local, unpublished plugins; idempotent.
+    """
+    if spec.endswith(".py") or "/" in spec or "\\" in spec:
+        path = Path(spec).resolve()
+        name = path.stem
+        module = sys.modules.get(name)
+        if module is None or getattr(module, "__file__", None) != str(path):
+            s = importlib.util.spec_from_file_location(name, path)
+            if s is None or s.loader is None:
+                raise DataError("cannot import plugin file", source=str(path))
+            module = importlib.util.module_from_spec(s)
+            sys.modules[name] = module
+            s.loader.exec_module(module)
+    else:
+        try:
+            try:
+                module = importlib.import_module(spec)
+            except ImportError:
+                # ``segpose`` (a console script) does not put the current folder on sys.path;
+                # a local plugin module is usually there (workers inherit sys.path).
+                if os.getcwd() in sys.path:
+                    raise
+                sys.path.insert(0, os.getcwd())
+                module = importlib.import_module(spec)
+        except ImportError as exc:
+            from ..errors import PluginError
+
+            raise PluginError(f"--plugin {spec}: cannot import the module: {exc}") from None
+    get_registry().register_module(module, origin=spec)
+    return module
+
+
+def ensure_plugins(modules: tuple[str, ...]) -> None:
+    """Register the local plugin modules in this process (workers call it before each task)."""
+    reg = id(get_registry())  # a reset registry (reset_registry) needs the modules again
+    for m in modules:
+        if (reg, m) not in _LOADED:
+            load_plugin_module(m)
+            _LOADED.add((reg, m))
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Analysis settings shared by every cell of an experiment."""
+
+    reference_frame: int | None = None
+    periods: str = "centred"
+    plugin_modules: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class CellJob:
+    """One cell of a group: the cell and its estimator (plugin name and parameters)."""
+
+    cell: Cell
+    estimator: str
+    estimator_params: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class GroupTask:
+    """One trial × one prefilter, with the cells to compute on the prefiltered trial."""
+
+    trial: Trial
+    prefilter: str
+    prefilter_params: dict[str, Any]
+    jobs: tuple[CellJob, ...]
+    settings: Settings
+    seed: int
+
+
+@dataclass
+class CellOutcome:
+    """The result of one cell: status, scalar measures, apexes and series."""
+
+    cell: Cell
+    status: str  # "ok" or "failed"
+    error: str = ""
+    seconds: float = 0.0
+    prefilter_seconds: float = 0.0
+    summary: dict[str, float] = field(default_factory=dict)
+    apexes: pd.DataFrame | None = None
+    series: pd.DataFrame | None = None
+    detail: str = ""  # traceback of a failure, for the log
+
+
+def load_trials(plugin: str, params: dict[str, Any], settings: Settings) -> list[Trial]:
+    """All trials of one dataset spec (run on a worker; any exception propagates)."""
+    ensure_plugins(settings.plugin_modules)
+    ds = get_registry().create("dataset", plugin, **params)
+    with single_threaded():
+        return list(ds.trials())  # type: ignore[attr-defined]
+
+
+def _reference_frame(valid: np.ndarray, requested: int | None, source: str | None) -> int:
+    if requested is not None:
+        if requested >= valid.size or not valid[requested]:
+            raise DataError(
+                "the reference frame has no pose or no truth", source=source, frame=requested
+            )
+        return requested
+    idx = np.flatnonzero(valid)
+    if idx.size == 0:
+        raise DataError("no frame has both an estimated pose and a truth", source=source)
+    return int(idx[0])
+
+
+def estimated_angle(
+    pose: PoseSeries, truth_deg: np.ndarray, axis: np.ndarray, reference_frame: int | None = None
+) -> tuple[np.ndarray, int]:
+    """The estimated angle series and the reference frame used (see the module docs)."""
+    from ..kinematics import planar_angle
+
+    valid = pose.valid & np.isfinite(truth_deg)
+    ref = _reference_frame(valid, reference_frame, None)
+    rel = np.einsum("tij,kj->tik", pose.rotations, pose.rotations[ref])
+    rad = np.asarray(planar_angle(rel, axis), dtype=np.float64)
+    # Subtract the value at ``ref`` (0 up to unwrapping turns) so the angle is exactly θ(r) there.
+    return truth_deg[ref] + np.degrees(rad - rad[ref]), ref
+
+
+def _scalar(v: Any) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def compute_cell(trial: Trial, prefiltered: Trial, job: CellJob, settings: Settings) -> CellOutcome:
+    """Estimate one cluster's pose and score it against the trial's truth.
+
+    Raises whatever the plugins or the analysis raise (the caller records it).
+    """
+    from ..analysis import compare_angle, pose_errors
+    from ..kinematics import bone_pose
+    from .joints import BONE_Q, TRUE_Q, quaternion_columns
+
+    cell = job.cell
+    estimator = get_registry().create("estimator", job.estimator, **job.estimator_params)
+    markers = prefiltered.cluster(cell.cluster)
+    pose = estimator.estimate(markers)  # type: ignore[attr-defined]
+    if not pose.valid.any():
+        raise DataError("no usable frame: the estimator returned no pose", source=markers.source)
+    time_s = markers.time
+    summary: dict[str, float] = dict.fromkeys(ANGLE_MEASURES + POSE_MEASURES, float("nan"))
+    summary["n_frames"] = float(pose.n_frames)
+    summary["n_valid_frames"] = float(pose.valid.sum())
+    series = pd.DataFrame({"time_s": time_s})
+    apexes = None
+    truth = trial.truth
+    has_angle = truth.angle_deg is not None and truth.angle_axis is not None
+    true_pose = truth.poses.get(cell.cluster)
+    # One reference frame for the angle and the bone calibration: the requested one, or the
+    # first frame where the pose and every truth of this cell are defined.
+    usable = pose.valid.copy()
+    if has_angle:
+        usable &= np.isfinite(np.asarray(truth.angle_deg))
+    if true_pose is not None:
+        usable &= true_pose.valid
+    ref = _reference_frame(usable, settings.reference_frame, markers.source)
+    summary["reference_frame"] = float(ref)
+    if has_angle:
+        assert truth.angle_deg is not None and truth.angle_axis is not None
+        est_deg, _ = estimated_angle(pose, truth.angle_deg, truth.angle_axis, ref)
+        cmp = compare_angle(time_s, truth.angle_deg, est_deg, periods=settings.periods)
+        for k, v in cmp.summary.items():
+            summary[k] = _scalar(v)
+        apexes = cmp.apexes.reset_index(drop=True)
+        series["true_deg"] = truth.angle_deg
+        series["est_deg"] = est_deg
+    if true_pose is not None:
+        bone = bone_pose(pose, true_pose, reference_frame=ref)
+        errs = pose_errors(true_pose, bone)
+        o = np.asarray(errs["orientation_err_deg"], dtype=float)
+        p = np.asarray(errs["position_err_mm"], dtype=float)
+        if np.isfinite(o).any():
+            summary["orientation_rms_deg"] = float(np.sqrt(np.nanmean(o**2)))
+            summary["orientation_max_deg"] = float(np.nanmax(o))
+        if np.isfinite(p).any():
+            summary["position_rms_mm"] = float(np.sqrt(np.nanmean(p**2)))
+            summary["position_max_mm"] = float(np.nanmax(p))
+        series["orientation_err_deg"] = o
+        series["position_err_mm"] = p
+        # the bone rotations themselves, for joint angles between clusters (see joints.py)
+        for name, col in quaternion_columns(bone.rotations, BONE_Q).items():
+            series[name] = col
+        for name, col in quaternion_columns(true_pose.rotations, TRUE_Q).items():
+            series[name] = col
+    return CellOutcome(cell, "ok", summary=summary, apexes=apexes, series=series)
+
+
+def _failed(cell: Cell, exc: BaseException, seconds: float = 0.0, where: str = "") -> CellOutcome:
+    msg = f"{type(exc).__name__}: {exc}"
+    if where:
+        msg = f"{where}: {msg}"
+    detail = "" if isinstance(exc, SegposeError) else traceback.format_exc()
+    return CellOutcome(cell, "failed", error=msg, seconds=seconds, detail=detail)
+
+
+def run_group(task: GroupTask) -> list[CellOutcome]:
+    """Compute every cell of ``task`` (see :func:`_run_group`), single-threaded."""
+    with single_threaded():
+        return _run_group(task)
+
+
+def _run_group(task: GroupTask) -> list[CellOutcome]:
+    """Compute every cell of ``task``; a failure is recorded in its cell, never raised.
+
+    Each cell runs with NumPy's global generator seeded from the cell's seed, so a
+    plugin that (wrongly) draws from it still gives the same result on every executor.
+    """
+    ensure_plugins(task.settings.plugin_modules)
+    t0 = time.perf_counter()
+    try:
+        np.random.seed(task.seed)  # noqa: NPY002 - seeds sloppy plugins too
+        pf = get_registry().create("prefilter", task.prefilter, **task.prefilter_params)
+        prefiltered = task.trial.with_markers(pf.apply(task.trial.markers))  # type: ignore[attr-defined]
+    except Exception as exc:
+        return [_failed(j.cell, exc, 0.0, f"prefilter {j.cell.prefilter}") for j in task.jobs]
+    pf_seconds = time.perf_counter() - t0
+    out: list[CellOutcome] = []
+    for job in task.jobs:
+        t1 = time.perf_counter()
+        try:
+            np.random.seed(job.cell.seed)  # noqa: NPY002
+            res = compute_cell(task.trial, prefiltered, job, task.settings)
+        except Exception as exc:
+            res = _failed(job.cell, exc)
+        res.seconds = time.perf_counter() - t1
+        res.prefilter_seconds = pf_seconds
+        out.append(res)
+    return out
+
+
+def group_seed(experiment_seed: int, trial_id: str, prefilter: str) -> int:
+    """Seed of a (trial, prefilter) group's prefilter run."""
+    return derive_seed(experiment_seed, f"group\x00{trial_id}\x00{prefilter}")

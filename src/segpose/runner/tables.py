@@ -1,0 +1,170 @@
+"""The result tables of an output directory: cells, apexes and comparisons.
+
+Built from ``plan.json`` and the cell store only (never from the data), in the
+plan's order, so that they are identical whichever executor (and however many
+interrupted runs) produced the cells. Each is written as Parquet and CSV.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from ..base import format_value
+from ..errors import SegposeError
+from .comparisons import comparisons_table
+from .pipeline import ANGLE_MEASURES, APEX_COLUMNS, POSE_MEASURES
+from .store import CellStore
+
+CELL_COLUMNS = (
+    "cell",
+    "dataset",
+    "trial",
+    "cluster",
+    "prefilter",
+    "estimator",
+    "status",
+    "error",
+    "seconds",
+    *ANGLE_MEASURES,
+    *POSE_MEASURES,
+    "n_frames",
+    "n_valid_frames",
+    "reference_frame",
+    "prefilter_seconds",
+    "method",
+    "unit",
+    "trial_id",
+    "pool",
+    "key",
+    "seed",
+    "series",
+)
+#: Columns whose values depend on the machine's speed, not on the computation.
+TIMING_COLUMNS = ("seconds", "prefilter_seconds")
+
+
+class MissingResultsError(SegposeError):
+    """An output directory holds no plan (``segpose run`` has not written it yet)."""
+
+
+def load_plan(out: str | Path) -> dict[str, Any]:
+    """The ``plan.json`` of an output directory."""
+    path = Path(out) / "plan.json"
+    try:
+        plan: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    except OSError:
+        raise MissingResultsError(f"{path}: no plan here; run `segpose run` first") from None
+    return plan
+
+
+def _param_columns(records: Sequence[dict[str, Any]], prefix: str) -> dict[str, list[Any]]:
+    names = sorted({k for r in records for k in r["params"]})
+    cols: dict[str, list[Any]] = {f"{prefix}_plugin": [r["plugin"] for r in records]}
+    for n in names:
+        vals = [r["params"].get(n) for r in records]
+        numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in vals)
+        cols[f"{prefix}.{n}"] = (
+            [float(v) for v in vals]
+            if numeric
+            else ["" if v is None else format_value(v) for v in vals]
+        )
+    return cols
+
+
+def cells_table(out: str | Path, plan: dict[str, Any] | None = None) -> pd.DataFrame:
+    """One row per planned cell (status ``missing`` if not stored), columns as documented."""
+    plan = plan or load_plan(out)
+    store = CellStore(out)
+    rows = []
+    spec_cols = {k: _param_columns(plan[k + "s"], k) for k in ("dataset", "prefilter", "estimator")}
+    for c in plan["cells"]:
+        rec = store.read(c["key"]) or {"status": "missing", "error": "", "summary": {}}
+        s = rec.get("summary", {})
+        ds = plan["datasets"][c["dataset_index"]]
+        row: dict[str, Any] = {
+            "cell": c["name"],
+            "dataset": c["dataset"],
+            "trial": c["trial"],
+            "cluster": c["cluster"],
+            "prefilter": c["prefilter"],
+            "estimator": c["estimator"],
+            "status": rec["status"],
+            "error": rec.get("error", ""),
+            "seconds": float(rec.get("seconds", math.nan)),
+            "prefilter_seconds": float(rec.get("prefilter_seconds", math.nan)),
+            "method": f"{c['prefilter']}/{c['estimator']}",
+            "unit": f"{c['trial_id']}/{c['cluster']}",
+            "trial_id": c["trial_id"],
+            "pool": f"{ds.get('pool', c['dataset'])}/{c['cluster']}",
+            "key": c["key"],
+            "seed": int(c["seed"]),
+            "series": rec.get("series") or "",
+        }
+        for m in (*ANGLE_MEASURES, *POSE_MEASURES, "n_frames", "n_valid_frames", "reference_frame"):
+            row[m] = float(s.get(m, math.nan))
+        for kind, idx in (
+            ("dataset", "dataset_index"),
+            ("prefilter", "prefilter_index"),
+            ("estimator", "estimator_index"),
+        ):
+            for col, vals in spec_cols[kind].items():
+                row[col] = vals[c[idx]]
+        rows.append(row)
+    df = pd.DataFrame(rows)
+    if df.empty:
+        df = pd.DataFrame(columns=list(CELL_COLUMNS))
+    extra = [c for c in df.columns if c not in CELL_COLUMNS]
+    return df[list(CELL_COLUMNS) + extra]
+
+
+def apexes_table(out: str | Path, plan: dict[str, Any] | None = None) -> pd.DataFrame:
+    """One row per true apex per stored cell: ``cell`` then the apex columns."""
+    plan = plan or load_plan(out)
+    store = CellStore(out)
+    cols: dict[str, list[Any]] = {c: [] for c in ("cell", *APEX_COLUMNS)}
+    for c in plan["cells"]:
+        rec = store.read(c["key"])
+        if rec is None or rec.get("status") != "ok" or not rec.get("apexes"):
+            continue
+        data = rec["apexes"]
+        cols["cell"].extend([c["name"]] * len(data["kind"]))
+        for col in APEX_COLUMNS:
+            cols[col].extend(data[col])
+    df = pd.DataFrame(
+        {
+            "cell": pd.Series(cols["cell"], dtype=object),
+            "kind": pd.Series(cols["kind"], dtype=object),
+            "k": pd.Series(cols["k"], dtype=int),
+            **{c: pd.Series(cols[c], dtype=float) for c in APEX_COLUMNS[2:]},
+        }
+    )
+    return df
+
+
+def write_table(df: pd.DataFrame, out: Path, name: str) -> None:
+    """Write ``name.parquet`` and ``name.csv`` in ``out``."""
+    df.to_parquet(out / f"{name}.parquet", index=False)
+    df.to_csv(out / f"{name}.csv", index=False)
+
+
+def build_tables(out: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """Rebuild and write ``cells``, ``apexes`` and ``comparisons`` from the store."""
+    out = Path(out)
+    plan = load_plan(out)
+    cells = cells_table(out, plan)
+    apexes = apexes_table(out, plan)
+    comparisons = comparisons_table(cells, apexes, plan)
+    write_table(cells, out, "cells")
+    write_table(apexes, out, "apexes")
+    write_table(comparisons, out, "comparisons")
+    if plan.get("joints"):
+        from .joints import joints_table
+
+        write_table(joints_table(cells, plan, CellStore(out)), out, "joints")
+    return cells, apexes, comparisons
