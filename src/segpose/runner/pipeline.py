@@ -64,17 +64,6 @@ POSE_MEASURES = (
     "position_rms_mm",
     "position_max_mm",
 )
-APEX_COLUMNS = (
-    "kind",
-    "k",
-    "t_true_s",
-    "theta_true_deg",
-    "t_est_s",
-    "theta_est_deg",
-    "e_pct",
-    "f_true_hz",
-    "f_est_hz",
-)
 
 _LOADED: set[tuple[int, str]] = set()
 

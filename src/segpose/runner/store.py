@@ -26,8 +26,9 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ..analysis.compare import APEX_COLUMNS
 from .cells import Cell
-from .pipeline import APEX_COLUMNS, CellOutcome
+from .pipeline import CellOutcome
 
 STORE_DIR = "store"
 SERIES_DIR = "series"

@@ -15,10 +15,11 @@ from typing import Any
 
 import pandas as pd
 
+from ..analysis.compare import APEX_COLUMNS
 from ..base import format_value
 from ..errors import SegposeError
 from .comparisons import comparisons_table
-from .pipeline import ANGLE_MEASURES, APEX_COLUMNS, POSE_MEASURES
+from .pipeline import ANGLE_MEASURES, POSE_MEASURES
 from .store import CellStore
 
 CELL_COLUMNS = (
