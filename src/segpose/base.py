@@ -154,6 +154,10 @@ class Prefilter(Component, ABC):
     Class attributes declare how the filter treats missing samples, and the
     conformance suite holds the plugin to its declaration:
 
+    These are read from the instance, so a plugin may turn one into a property
+    that depends on its parameters (e.g. a cutoff chosen from all channels makes
+    the filter channel-dependent).
+
     ``fills_gaps``
         True if the filter may return finite values where the input was NaN
         (e.g. a Kalman filter predicting through a short gap). If False, NaN

@@ -375,7 +375,7 @@ def check_prefilter_gaps(pf: Component) -> None:
     clean = _apply(pf, m.markers, name).positions
     fin_in = np.asarray(np.isfinite(x).all(axis=2))
     fin_out = np.asarray(np.isfinite(out).all(axis=2))
-    if not type(pf).fills_gaps and (fin_out & ~fin_in).any():
+    if not pf.fills_gaps and (fin_out & ~fin_in).any():
         _fail(pf, name, "filled missing samples but declares fills_gaps=False")
     for i in (0, 1):
         kept = (fin_out & fin_in)[:, i].sum() / fin_in[:, i].sum()
@@ -385,15 +385,22 @@ def check_prefilter_gaps(pf: Component) -> None:
                 name,
                 f"a gap in marker {gapped.names[i]} made {100 * (1 - kept):.0f}% of its samples NaN",
             )
-    if type(pf).channel_independent:
+    if pf.channel_independent:
         d = np.abs(out[:, 2:] - clean[:, 2:])
         if not np.isfinite(d).all() or d.max() > 1e-9:
             _fail(pf, name, "a gap in one marker changed the output of another marker")
-    # markers with a gap: far from it, the output equals the gap-free output
-    far = np.ones(1200, bool)
-    far[200:940] = False
-    if type(pf).channel_independent and np.abs(out[far, :2] - clean[far, :2]).max() > 1e-3:
-        _fail(pf, name, "a gap changed the output far (> 0.8 s) away from it")
+    # A marker with a gap: more than 0.8 s before it and 2 s after it (time for a
+    # causal filter restarted after the gap to converge), its output is the gap-free one.
+    if pf.channel_independent:
+        for i, (start, stop) in enumerate(((300, 305), (600, 840))):
+            far = np.ones(1200, bool)
+            far[max(start - 96, 0) : stop + 240] = False
+            if np.abs(out[far, i] - clean[far, i]).max() > 1e-3:
+                _fail(
+                    pf,
+                    name,
+                    f"a gap in marker {gapped.names[i]} changed its output far from the gap",
+                )
 
 
 def check_prefilter_units(pf: Component) -> None:

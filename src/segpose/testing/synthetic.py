@@ -35,8 +35,12 @@ class SyntheticMotion:
 
 def make_cluster(n_markers: int, rng: np.random.Generator, size_mm: float = 80.0) -> NDArray:
     """Random, well-spread (non-collinear, non-coplanar for n ≥ 4) body-frame marker positions."""
+    if n_markers < 1:
+        raise ValueError(f"n_markers must be >= 1, got {n_markers}")
     while True:
         pts = rng.uniform(-size_mm / 2, size_mm / 2, size=(n_markers, 3))
+        if n_markers < 3:  # no spread condition can hold for one or two points
+            return pts
         pts[:, 2] *= 0.5  # flatter, like a skin cluster
         c = pts - pts.mean(axis=0)
         sv = np.linalg.svd(c, compute_uv=False)

@@ -1,0 +1,306 @@
+"""The ``kalman`` prefilter: Senesh & Wolf's Taylor-series Kalman filter (eqs. 5–7), and an RTS smoother."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+import segpose
+from segpose import MarkerTrajectories, ParameterError, Prefilter
+from segpose.data import unit_scale
+
+from . import _cutoff, _kalman_batch, _kalman_fast, _taylor
+
+#: Measurement noise used when ``measurement_std`` is None: the Vicon figure, in mm.
+DEFAULT_MEASUREMENT_STD_MM = 0.15
+#: −3 dB frequency used when no way of setting σ² is given.
+DEFAULT_EQUIVALENT_CUTOFF_HZ = 6.0
+#: Diffuse prior at the start of each segment: std of the d-th derivative is
+#: ``PRIOR_SCALE · measurement_std / t_s**d`` (e.g. 18 m/s for 0.15 mm at 120 Hz).
+PRIOR_SCALE = 1000.0
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+
+
+class KalmanPrefilter(Prefilter):
+    """Taylor-series Kalman filter or RTS smoother of each marker coordinate (Senesh & Wolf 2009, §2.2).
+
+    Each coordinate is the first component of a state holding it and its first N
+    derivatives, propagated by the Taylor expansion of eq. 5 with the process noise of eq. 6
+    (the (N+1)-th derivative is white noise of spectral density σ²) and measured with white
+    noise of standard deviation ``measurement_std``.
+
+    Parameters
+    ----------
+    order : int
+        N, the number of derivatives in the state, 1 … 4 (the paper: 2).
+    measurement_std : float or None
+        Measurement noise standard deviation, in the trial's units. None (default): 0.15 mm
+        (Vicon's figure), converted to the trial's units.
+    sigma2 : float, "auto" or None
+        Spectral density of the white (N+1)-th derivative, in units²/s^(2N+1) of the trial.
+        ``"auto"``: as ``equivalent_cutoff_hz`` set to the cutoff that Winter's harmonic
+        analysis finds on the whole trial (:func:`._cutoff.harmonic_cutoff`, capped at
+        0.4 × rate). The cutoff then depends on every marker, so in this mode a gap in one
+        marker can change the others' output (``channel_independent`` describes the other
+        modes).
+    cutoff_hz, upper_bound_db : float or None
+        ω̄ (Hz) and M (dB) of eq. 7, given together (the paper: 20 Hz and 80 dB); see
+        :func:`._taylor.sigma2_eq7` for the reading of eq. 7's units.
+    equivalent_cutoff_hz : float or None
+        σ² chosen so that the steady-state zero-lag response (that of the RTS smoother,
+        comparable with a forward–backward Butterworth) is −3 dB at this frequency. The same
+        σ² is used with ``smoother=False``; the causal filter then passes more (its −3 dB is
+        near 2.8 × this frequency for N = 2, with a +2.8 dB peak near it).
+    smoother : bool
+        False: causal forward filter (the paper). True: fixed-interval Rauch–Tung–Striebel
+        smoother (zero lag).
+    max_gap_s : float
+        Missing samples are predicted (not updated) through gaps of at most this duration
+        (number of missing frames / rate); longer gaps stay NaN and the filter restarts after
+        them. ``math.inf``: predict through every gap. 0: never fill.
+
+    Notes
+    -----
+    Exactly one way of setting σ² may be given (``sigma2``; ``cutoff_hz`` with
+    ``upper_bound_db``; ``equivalent_cutoff_hz``); with none, ``equivalent_cutoff_hz = 6``.
+
+    Gaps and initialisation: a marker is missing at a frame if any coordinate is NaN
+    (the three coordinates share its visibility). Each maximal stretch of a marker's
+    frames without a gap longer than ``max_gap_s`` (a *segment*) is filtered on its own,
+    starting at its first measured frame from the prior mean ``[z₀, 0, …, 0]`` with a
+    diffuse diagonal covariance (std of the d-th derivative ``1000 · measurement_std /
+    t_s^d``). Frames before a marker's first measurement stay NaN, as do the frames of a
+    long gap; a short gap at the end of the trial is predicted.
+    """
+
+    name = "kalman"
+    fills_gaps: ClassVar[bool] = True
+    channel_independent: ClassVar[bool] = True
+    plugin_notes: ClassVar[str] = (
+        "State = position + N derivatives (eq. 5), Q from eq. 6. sigma2 from one of: sigma2;\n"
+        "cutoff_hz + upper_bound_db (eq. 7; omega in rad/s, M in dB re 1 mm/Hz: the paper's 20 Hz,\n"
+        "80 dB give an almost transparent filter); equivalent_cutoff_hz (-3 dB of the steady-state\n"
+        "response; default 6 Hz); sigma2='auto' (harmonic analysis). smoother=True: RTS, zero lag.\n"
+        "A marker is missing if any coordinate is NaN; gaps <= max_gap_s are predicted."
+    )
+
+    def __init__(
+        self,
+        order: int = 2,
+        measurement_std: float | None = None,
+        sigma2: float | str | None = None,
+        cutoff_hz: float | None = None,
+        upper_bound_db: float | None = None,
+        equivalent_cutoff_hz: float | None = None,
+        smoother: bool = False,
+        max_gap_s: float = 0.1,
+    ) -> None:
+        self.order = order
+        self.measurement_std = measurement_std
+        self.sigma2 = sigma2
+        self.cutoff_hz = cutoff_hz
+        self.upper_bound_db = upper_bound_db
+        self.equivalent_cutoff_hz = equivalent_cutoff_hz
+        self.smoother = smoother
+        self.max_gap_s = max_gap_s
+
+    # ------------------------------------------------------------ parameters
+    def _err(self, parameter: str, message: str) -> ParameterError:
+        return ParameterError(self.name, parameter, message)
+
+    def validate(self) -> None:
+        """Check every parameter; conflicting ways of setting σ² are an error naming them."""
+        if not isinstance(self.order, int | np.integer) or isinstance(self.order, bool):
+            raise self._err("order", f"must be an integer 1 … 4, got {self.order!r}")
+        if not 1 <= int(self.order) <= 4:
+            raise self._err("order", f"must be 1 … 4 (derivatives in the state), got {self.order}")
+        for p in ("measurement_std", "cutoff_hz", "equivalent_cutoff_hz"):
+            v = getattr(self, p)
+            if v is not None and not (_is_number(v) and math.isfinite(v) and v > 0):
+                raise self._err(p, f"must be a positive number (or None), got {v!r}")
+        if self.sigma2 is not None and self.sigma2 != "auto":
+            if not (_is_number(self.sigma2) and math.isfinite(self.sigma2) and self.sigma2 > 0):
+                raise self._err(
+                    "sigma2", f"must be a positive number, 'auto' or None, got {self.sigma2!r}"
+                )
+        if self.upper_bound_db is not None and not (
+            _is_number(self.upper_bound_db) and math.isfinite(self.upper_bound_db)
+        ):
+            raise self._err(
+                "upper_bound_db", f"must be a number of dB, got {self.upper_bound_db!r}"
+            )
+        if (self.cutoff_hz is None) != (self.upper_bound_db is None):
+            missing = "upper_bound_db" if self.upper_bound_db is None else "cutoff_hz"
+            raise self._err(missing, "eq. 7 needs both cutoff_hz and upper_bound_db")
+        given = [
+            p
+            for p, v in (
+                ("sigma2", self.sigma2),
+                ("cutoff_hz/upper_bound_db", self.cutoff_hz),
+                ("equivalent_cutoff_hz", self.equivalent_cutoff_hz),
+            )
+            if v is not None
+        ]
+        if len(given) > 1:
+            raise self._err(
+                given[1],
+                f"conflicts with {given[0]}: set sigma2 in one way only ({' or '.join(given)})",
+            )
+        if not isinstance(self.smoother, bool | np.bool_):
+            raise self._err("smoother", f"must be True or False, got {self.smoother!r}")
+        m = self.max_gap_s
+        if not (_is_number(m) and (math.isfinite(m) or m == math.inf) and m >= 0):
+            raise self._err(
+                "max_gap_s", f"must be a number of seconds >= 0 (or math.inf), got {m!r}"
+            )
+
+    @property
+    def unit_invariant(self) -> bool:
+        """False when ``measurement_std`` or a numeric ``sigma2`` (trial units) is set."""
+        return self.measurement_std is None and not _is_number(self.sigma2)
+
+    def measurement_std_for(self, markers: MarkerTrajectories) -> float:
+        """The measurement noise std in the units of ``markers``."""
+        if self.measurement_std is not None:
+            return float(self.measurement_std)
+        return DEFAULT_MEASUREMENT_STD_MM * unit_scale("mm", markers.units)
+
+    def _check_frequency(self, parameter: str, f: float, rate: float) -> None:
+        if f >= rate / 2:
+            raise self._err(
+                parameter, f"{f:g} Hz is not below the Nyquist frequency {rate / 2:g} Hz"
+            )
+
+    def noise_ratio(self, markers: MarkerTrajectories) -> float:
+        """The dimensionless ``lam = σ² t_s^(2N+1) / R`` the filter uses on ``markers``."""
+        self.validate()
+        N, dt = int(self.order), 1.0 / markers.rate
+        R = self.measurement_std_for(markers) ** 2
+        if _is_number(self.sigma2):
+            return _taylor.lam_from_sigma2(N, dt, float(self.sigma2), R)  # type: ignore[arg-type]
+        if self.cutoff_hz is not None:
+            self._check_frequency("cutoff_hz", float(self.cutoff_hz), markers.rate)
+            s2_mm = _taylor.sigma2_eq7(N, dt, float(self.cutoff_hz), float(self.upper_bound_db))  # type: ignore[arg-type]
+            return _taylor.lam_from_sigma2(N, dt, s2_mm * unit_scale("mm", markers.units) ** 2, R)
+        if self.sigma2 == "auto":
+            fc = min(_cutoff.harmonic_cutoff(markers), 0.4 * markers.rate)
+        else:
+            fc = float(self.equivalent_cutoff_hz or DEFAULT_EQUIVALENT_CUTOFF_HZ)
+            self._check_frequency("equivalent_cutoff_hz", fc, markers.rate)
+        # defined on the zero-lag (RTS) response whatever the mode: σ² is a property of the
+        # model, not of the pass; the causal filter with the same σ² is less selective
+        # (−3 dB ≈ 2.8 fc at N = 2) and peaks (+2.8 dB near fc) — see docs/prefilters.md
+        return _taylor.lam_for_cutoff(N, fc / markers.rate, True)
+
+    def sigma2_for(self, markers: MarkerTrajectories) -> float:
+        """σ² (units²/s^(2N+1) of ``markers``) the filter uses on ``markers``."""
+        N, dt = int(self.order), 1.0 / markers.rate
+        R = self.measurement_std_for(markers) ** 2
+        return self.noise_ratio(markers) * R / dt ** (2 * N + 1)
+
+    # -------------------------------------------------------------- filtering
+    def filter_states(self, markers: MarkerTrajectories) -> NDArray[np.float64]:
+        """Filtered (or smoothed) states: position and derivatives of every coordinate.
+
+        Returns
+        -------
+        ndarray, shape (T, n, 3, order + 1)
+            ``[..., d]`` is the d-th time derivative in units/s^d (``[..., 0]`` the position
+            returned by :meth:`apply`); NaN where the marker is not estimated.
+        """
+        lam = self.noise_ratio(markers)
+        N = int(self.order)
+        m = N + 1
+        T, n = markers.n_frames, markers.n_markers
+        pos = markers.positions
+        vis = markers.visible
+        out = np.full((T, n, 3, m), np.nan)
+        max_gap = self._max_gap_frames(markers)
+        p0 = PRIOR_SCALE**2
+        groups = self._groups(vis)
+        inv_scale = 1.0 / _taylor.scale_vector(N, 1.0 / markers.rate)
+        for members in groups.values():
+            idx = np.array(members)
+            pattern = vis[:, idx[0]]
+            z_all = pos[:, idx, :].reshape(T, -1)  # channels sharing this gap pattern
+            for a, b in _segments(pattern, max_gap):
+                meas = pattern[a:b]
+                blocks = _kalman_batch.schedule(N, lam, p0, meas)
+                z = np.where(meas[:, None], z_all[a:b], 0.0)
+                X = _kalman_batch.filter_segment(N, lam, blocks, z)
+                if self.smoother:
+                    X = _kalman_batch.smooth_segment(N, lam, blocks, X)
+                X = X * inv_scale[:, None, None]  # scaled → units/s^d
+                out[a:b, idx] = np.moveaxis(X, 0, -1).reshape(b - a, len(idx), 3, m)
+        return out
+
+    def apply(self, markers: MarkerTrajectories) -> MarkerTrajectories:
+        """Filtered (or smoothed) positions; the input is not modified.
+
+        Same numbers as ``filter_states(markers)[..., 0]`` (to rounding), computed by the
+        position-only fast path of :mod:`._kalman_fast`.
+        """
+        lam = self.noise_ratio(markers)
+        N = int(self.order)
+        T, n = markers.n_frames, markers.n_markers
+        vis = markers.visible
+        z = markers.positions.reshape(T, 3 * n)
+        meas = np.repeat(vis, 3, axis=1)
+        # one offset per channel (its first measurement) keeps the recursions on small numbers
+        first = np.argmax(meas, axis=0)
+        offset = np.where(meas.any(axis=0), z[first, np.arange(3 * n)], 0.0)
+        z0 = np.where(meas, z - offset, 0.0)
+        groups = []
+        for members in self._groups(vis).values():
+            cols = (3 * np.array(members)[:, None] + np.arange(3)).reshape(-1)
+            pattern = vis[:, members[0]]
+            segs = [
+                (a, b, _kalman_batch.schedule(N, lam, PRIOR_SCALE**2, pattern[a:b]))
+                for a, b in _segments(pattern, self._max_gap_frames(markers))
+            ]
+            groups.append((cols, segs))
+        out = _kalman_fast.positions(N, lam, z0, groups, bool(self.smoother)) + offset
+        return markers.with_positions(out.reshape(T, n, 3))
+
+    @staticmethod
+    def _groups(vis: NDArray[np.bool_]) -> dict[bytes, list[int]]:
+        """Markers by gap pattern: markers sharing one share the covariance schedule."""
+        groups: dict[bytes, list[int]] = {}
+        for i in range(vis.shape[1]):
+            groups.setdefault(vis[:, i].tobytes(), []).append(i)
+        return groups
+
+    def _max_gap_frames(self, markers: MarkerTrajectories) -> int:
+        if self.max_gap_s == math.inf:
+            return markers.n_frames
+        return math.floor(self.max_gap_s * markers.rate + 1e-9)
+
+
+def _segments(measured: NDArray[np.bool_], max_gap: int) -> list[tuple[int, int]]:
+    """Frames ``[a, b)`` filtered together: from a measured frame, across gaps ≤ ``max_gap``.
+
+    A trailing gap of at most ``max_gap`` frames is included (predicted); longer gaps and
+    frames before the first measurement are left out.
+    """
+    idx = np.flatnonzero(measured)
+    if idx.size == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(idx) - 1 > max_gap)
+    starts = np.concatenate([[idx[0]], idx[breaks + 1]])
+    stops = np.concatenate([idx[breaks] + 1, [idx[-1] + 1]])
+    T = len(measured)
+    if T - stops[-1] <= max_gap:
+        stops[-1] = T
+    return [(int(a), int(b)) for a, b in zip(starts, stops)]
+
+
+@segpose.hookimpl
+def segpose_register_prefilters(register):  # type: ignore[no-untyped-def]
+    """Register :class:`KalmanPrefilter`."""
+    register(KalmanPrefilter)
