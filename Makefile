@@ -22,7 +22,7 @@ demo: $(BIN)/.installed
 
 lint: $(BIN)/.installed
 	$(BIN)/ruff check .
-	$(BIN)/ruff format --check .
+	$(BIN)/ruff format --check src plugins tests benchmarks
 
 typecheck: $(BIN)/.installed
 	$(BIN)/mypy

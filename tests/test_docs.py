@@ -54,7 +54,9 @@ def test_readme_gives_the_two_commands_and_ci_calls_the_test_one() -> None:
     assert re.search(r"^demo:", make, re.M) and re.search(r"^test:", make, re.M)
 
 
-@pytest.mark.parametrize("page", ["plugins", "datasets", "prefilters", "estimators", "analysis", "runner"])
+@pytest.mark.parametrize(
+    "page", ["plugins", "datasets", "prefilters", "estimators", "analysis", "runner"]
+)
 def test_doc_pages_exist(page: str) -> None:
     path = REPO / "docs" / f"{page}.md"
     assert path.is_file() and len(path.read_text()) > 500, f"docs/{page}.md missing or empty"
