@@ -6,7 +6,8 @@ Run with ``.venv/bin/pytest benchmarks/bench_estimators.py --benchmark-only``.
   ``Rotation.align_vectors`` called per frame (9 markers), same rotations.
 * ``pct``: ≥ 100× the plain per-frame reference
   (:mod:`segpose_plugins.estimators._pct_reference`, scipy's bounded scalar
-  minimiser per frame), with an F no worse on every frame.
+  minimiser per frame), with a global minimum of F no worse on every frame
+  (the default settings, with the noise-level tie rule).
 
 Each test stores frames/s and the ratio in ``extra_info`` and fails if the
 ratio misses its target.
@@ -21,7 +22,7 @@ import kineticstoolkit.geometry as ktkgeo
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from segpose_plugins.estimators._pct_objective import TIE_ATOL, TIE_RTOL
+from segpose_plugins.estimators._pct_objective import NOISE_KAPPA, TIE_ATOL, TIE_RTOL
 from segpose_plugins.estimators._pct_reference import reference_pct
 from segpose_plugins.estimators.pct import PCTEstimator
 from segpose_plugins.estimators.svd import SVDEstimator
@@ -104,8 +105,13 @@ def test_pct_vs_per_frame_reference(benchmark, trial):
     ref_fps = sub.n_frames / (time.perf_counter() - t0)
 
     pose = est.estimate(sub)
-    F, lam0 = pose.diagnostics["F"], pose.diagnostics["lambda0"]
-    assert (np.sqrt(F) <= np.sqrt(F_ref) * (1 + TIE_RTOL) + TIE_ATOL * lam0).all()
+    d = pose.diagnostics
+    F, F_min, lam0 = d["F"], d["F_min"], d["lambda0"]
+    # the global search is no worse than the reference's local one on every frame ...
+    assert (np.sqrt(F_min) <= np.sqrt(F_ref) * (1 + TIE_RTOL) + TIE_ATOL * lam0).all()
+    # ... and the chosen α ties with that minimum within the noise tolerance
+    tol = np.sqrt(F_min) * (1 + TIE_RTOL) + TIE_ATOL * lam0 + NOISE_KAPPA * d["gap_noise"]
+    assert (np.sqrt(F) <= tol).all()
 
     fps = _fast_fps(benchmark, lambda: est.estimate(markers))
     ratio = fps / ref_fps

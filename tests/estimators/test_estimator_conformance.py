@@ -21,6 +21,9 @@ INSTANCES = [
     PCTEstimator(),
     PCTEstimator(tracking="previous"),
     PCTEstimator(reference="mean", alpha_max=2.0, grid_points=16),
+    PCTEstimator(tie_break="conditioning"),
+    PCTEstimator(noise_mm=0.0, tie_break="smallest_alpha"),
+    PCTEstimator(noise_mm=1.0, tie_break="conditioning", tracking="previous"),
     SolidificationEstimator(),
     SolidificationEstimator(min_quality=0.0, reference="mean"),
 ]

@@ -1,5 +1,7 @@
 """The ``pct`` estimator: objective identities, the global minimum against the per-frame oracle,
-ties, axis tracking through eigenvalue crossings, gaps and parameter errors."""
+ties (within rounding and within the marker noise), axis tracking through eigenvalue
+crossings, gaps and parameter errors. The accuracy on the simulated rig is in
+test_estimator_pct_noise.py."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from segpose_plugins.estimators._pct_axes import SIGNED_PERMUTATIONS, nearest_signed_permutation
 from segpose_plugins.estimators._pct_objective import (
+    NOISE_KAPPA,
     TIE_ATOL,
     TIE_RTOL,
     gap_and_slope,
@@ -37,7 +40,8 @@ def test_lambda_is_the_eigenvalue_norm():
     vis = np.ones((20, 7), bool)
     vis[3, 2] = False
     alpha = rng.random(20) * 4
-    lam = lambda_at(alpha[:, None], u, moment_features(x, vis), vis.sum(1).astype(float))[:, 0, 0]
+    lam = lambda_at(alpha[:, None], u, moment_features(x, vis), vis.sum(1).astype(float))[0]
+    lam = lam[:, 0, 0]
     for t in range(20):
         v = vis[t]
         assert lam[t] == pytest.approx(eigen_norm(x[t, v], np.exp(-alpha[t] * u[t, v])), rel=1e-10)
@@ -68,16 +72,33 @@ def test_weights_give_the_most_displaced_marker_the_lowest_weight():
     assert np.argmin(w) == np.argmax(u)
 
 
-def test_fast_reaches_the_per_frame_oracle_F_on_every_frame():
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"noise_mm": 0.0, "tie_break": "smallest_alpha"},  # the first version's rule
+        {},  # the default: ties within the noise
+        {"tie_break": "conditioning"},
+    ],
+)
+def test_fast_reaches_the_per_frame_oracle_F_on_every_frame(params):
     m = make_motion(300, 9, seed=17, artefact_mm=3.0, noise_mm=0.2)
-    pose = PCTEstimator().estimate(m.markers)
+    pose = PCTEstimator(**params).estimate(m.markers)
     _, F_ref, _ = reference_pct(m.markers, alpha_max=5.0)
-    F = pose.diagnostics["F"]
-    lam0 = pose.diagnostics["lambda0"]
-    # "no worse" up to the documented tie tolerance on |Λ_s − Λ_0| = √F
-    assert (np.sqrt(F) <= np.sqrt(F_ref) * (1 + TIE_RTOL) + TIE_ATOL * lam0).all()
+    d = pose.diagnostics
+    F, F_min, lam0 = d["F"], d["F_min"], d["lambda0"]
+    # the global minimum found is "no worse" up to the rounding tolerance on |Λ_s − Λ_0| = √F
+    assert (np.sqrt(F_min) <= np.sqrt(F_ref) * (1 + TIE_RTOL) + TIE_ATOL * lam0).all()
     # and strictly better where the oracle's local search stopped at a worse minimum
-    assert (F < 0.5 * F_ref).sum() > 0
+    assert (F_min < 0.5 * F_ref).sum() > 0
+    # the chosen α ties with it: within rounding, or within NOISE_KAPPA noise deviations
+    assert (F >= F_min).all()
+    tol = np.sqrt(F_min) * (1 + TIE_RTOL) + TIE_ATOL * lam0 + NOISE_KAPPA * d["gap_noise"]
+    assert (np.sqrt(F) <= tol).all()
+    if params.get("noise_mm", 0.2) == 0:
+        assert (d["gap_noise"] == 0).all()
+        assert (np.sqrt(F) <= np.sqrt(F_ref) * (1 + TIE_RTOL) + TIE_ATOL * lam0).all()
+    else:
+        assert (F > F_min * (1 + 1e-6)).mean() > 0.2  # the noise tolerance is exercised
 
 
 def _dense_gap(markers, n_alpha=2001, alpha_max=5.0):
@@ -101,7 +122,7 @@ def test_global_minimum_against_a_dense_grid():
     pose = PCTEstimator(grid_points=24).estimate(m.markers)
     _, g, lam0 = _dense_gap(m.markers)
     F = g**2
-    gap = np.sqrt(pose.diagnostics["F"])
+    gap = np.sqrt(pose.diagnostics["F_min"])
     assert (gap <= np.sqrt(F.min(axis=1)) * (1 + TIE_RTOL) + TIE_ATOL * lam0).all()
     n_min = (
         ((F[:, 1:-1] < F[:, :-2]) & (F[:, 1:-1] < F[:, 2:])).sum(1)
@@ -111,9 +132,11 @@ def test_global_minimum_against_a_dense_grid():
     assert (n_min > 1).mean() > 0.1  # the trial does exercise multimodal frames
 
 
-def test_several_zeros_resolve_to_the_smallest_alpha():
+@pytest.mark.parametrize("noise_mm", [0.0, 0.2])
+def test_several_zeros_resolve_to_the_smallest_alpha(noise_mm):
+    """With tie_break="smallest_alpha" no α beyond the first zero of F is chosen."""
     m = make_motion(1000, 9, seed=17, artefact_mm=3.0, noise_mm=0.2)
-    pose = PCTEstimator().estimate(m.markers)
+    pose = PCTEstimator(noise_mm=noise_mm, tie_break="smallest_alpha").estimate(m.markers)
     dense, g, _ = _dense_gap(m.markers, 2001)
     crossings = np.signbit(g[:, 1:]) != np.signbit(g[:, :-1])
     assert (crossings.sum(1) > 1).sum() > 3  # several frames with two or more zeros of F
@@ -122,9 +145,10 @@ def test_several_zeros_resolve_to_the_smallest_alpha():
     assert (pose.diagnostics["alpha"][has] <= first[has] + 1e-12).all()
 
 
-def test_rigid_cluster_ties_resolve_to_rest_weights():
+@pytest.mark.parametrize("tie_break", ["smallest_alpha", "conditioning"])
+def test_rigid_cluster_ties_resolve_to_rest_weights(tie_break):
     m = make_motion(50, 7, seed=5)
-    pose = PCTEstimator().estimate(m.markers)
+    pose = PCTEstimator(tie_break=tie_break).estimate(m.markers)
     assert (pose.diagnostics["alpha"] == 0).all()
     assert np.sqrt(pose.diagnostics["F"].max()) <= 1e-12 * pose.diagnostics["lambda0"].max()
     assert rotation_distance(pose.rotations, m.rotations @ m.rotations[0].T).max() < 1e-9
@@ -190,6 +214,9 @@ def test_diagnostics_are_per_frame_and_counted():
     for k in (
         "alpha",
         "F",
+        "F_min",
+        "gap_noise",
+        "conditioning",
         "lambda0",
         "residual_mm",
         "handedness_fixed",
@@ -210,6 +237,10 @@ def test_diagnostics_are_per_frame_and_counted():
         ({"grid_points": 2}, "grid_points"),
         ({"grid_points": 10.0}, "grid_points"),
         ({"tracking": "none"}, "tracking"),
+        ({"noise_mm": -0.1}, "noise_mm"),
+        ({"noise_mm": float("nan")}, "noise_mm"),
+        ({"noise_mm": True}, "noise_mm"),
+        ({"tie_break": "largest_alpha"}, "tie_break"),
         ({"reference": "last"}, "reference"),
     ],
 )
@@ -220,27 +251,39 @@ def test_bad_parameters(params, parameter):
 
 
 @settings(max_examples=20, deadline=None)
-@given(seed=st.integers(0, 10_000), n=st.integers(3, 9), angle=st.floats(-3.0, 3.0))
-def test_property_global_move_invariance(seed, n, angle):
+@given(
+    seed=st.integers(0, 10_000),
+    n=st.integers(3, 9),
+    angle=st.floats(-3.0, 3.0),
+    tie_break=st.sampled_from(["smallest_alpha", "conditioning"]),
+)
+def test_property_global_move_invariance(seed, n, angle, tie_break):
     m = make_motion(40, n, seed=seed, artefact_mm=2.0, noise_mm=0.1)
     G = axis_angle_matrix(np.random.default_rng(seed).standard_normal(3), angle)
     moved = m.markers.with_positions(m.markers.positions @ G.T - 77.0)
-    a = PCTEstimator().estimate(m.markers)
-    b = PCTEstimator().estimate(moved)
+    a = PCTEstimator(tie_break=tie_break).estimate(m.markers)
+    b = PCTEstimator(tie_break=tie_break).estimate(moved)
     assert np.allclose(a.diagnostics["alpha"], b.diagnostics["alpha"], atol=1e-6)
     assert rotation_distance(b.rotations, G @ a.rotations @ G.T).max() < 1e-6
 
 
-@pytest.mark.parametrize("tracking", ["previous", "rigid_fit"])
-def test_blocks_of_frames_give_the_same_result(monkeypatch, tracking):
+@pytest.mark.parametrize(
+    ("tracking", "tie_break"),
+    [
+        ("previous", "smallest_alpha"),
+        ("rigid_fit", "smallest_alpha"),
+        ("rigid_fit", "conditioning"),
+    ],
+)
+def test_blocks_of_frames_give_the_same_result(monkeypatch, tracking, tie_break):
     import segpose_plugins.estimators.pct as pct_module
 
     m = make_motion(120, 7, seed=8, artefact_mm=3.0, noise_mm=0.2)
     x = m.markers.positions.copy()
     x[30:50, 2] = np.nan
     mk = m.markers.with_positions(x)
-    whole = PCTEstimator(tracking=tracking).estimate(mk)
+    whole = PCTEstimator(tracking=tracking, tie_break=tie_break).estimate(mk)
     monkeypatch.setattr(pct_module, "BLOCK", 17)
-    blocks = PCTEstimator(tracking=tracking).estimate(mk)
+    blocks = PCTEstimator(tracking=tracking, tie_break=tie_break).estimate(mk)
     assert np.array_equal(whole.rotations, blocks.rotations, equal_nan=True)
     assert np.array_equal(whole.diagnostics["alpha"], blocks.diagnostics["alpha"], equal_nan=True)

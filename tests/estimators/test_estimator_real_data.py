@@ -43,6 +43,19 @@ def test_rigid_box_all_estimators_agree(real_data):
     assert np.nanmax(poses["pct"].diagnostics["residual_mm"]) < 5.0
 
 
+@pytest.mark.parametrize(
+    "params",
+    [{}, {"tie_break": "conditioning"}, {"noise_mm": 0.0, "tie_break": "smallest_alpha"}],
+)
+def test_rigid_box_pct_tie_rules_stay_with_svd(real_data, params):
+    """On a real rigid cluster every PCT tie rule stays within a degree of the SVD fit."""
+    box = _rigid_box(real_data)
+    svd = segpose.estimator("svd").estimate(box)
+    pct = segpose.estimator("pct", **params).estimate(box)
+    err = np.degrees(rotation_distance(pct.rotations, svd.rotations))
+    assert err.max() < 1.0 and np.median(err) < 0.2, (err.max(), np.median(err))
+
+
 def _sta_segment(real_data, segment):
     path = real_data / "sta" / "dataSample_OTTAWA_walking.mat"
     d = sio.loadmat(str(path), squeeze_me=True, struct_as_record=False)

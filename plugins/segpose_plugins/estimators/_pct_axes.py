@@ -21,6 +21,16 @@ marker subset.
 
 Both rules depend only on rotations, so they are invariant to a global rigid
 move of the input and to the order of the markers.
+
+How well the axes are determined
+--------------------------------
+A perturbation ``δI`` of the inertia tensor (marker noise) turns the eigenvector
+pair ``(j, k)`` by about ``v_jᵀ δI v_k / (e_j − e_k)`` (first-order perturbation
+theory), so the axes are only as well determined as the smallest eigenvalue gap.
+:func:`relative_eigengap` measures it, relative to the eigenvalue norm Λ of
+eq. 3 (dimensionless, unit-invariant); :func:`covariance_relative_gap` computes the same
+from the weighted covariance entries in closed form (no LAPACK call), for the
+tie-break of the α search (:mod:`._pct_objective`).
 """
 
 from __future__ import annotations
@@ -50,6 +60,60 @@ SIGNED_PERMUTATIONS = _proper_signed_permutations()
 _FLAT = SIGNED_PERMUTATIONS.reshape(24, 9)
 _IS_PERM_IDENTITY = np.all(np.abs(SIGNED_PERMUTATIONS) == np.eye(3), axis=(1, 2))
 _N_FLIPPED = (SIGNED_PERMUTATIONS.sum(axis=1) < 0).sum(axis=1)
+
+
+def relative_eigengap(ev: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Smallest gap of ascending eigenvalues (..., 3) divided by their norm (Λ of eq. 3)."""
+    gap = np.minimum(ev[..., 1] - ev[..., 0], ev[..., 2] - ev[..., 1])
+    norm = np.sqrt((ev * ev).sum(axis=-1))
+    return np.asarray(np.where(norm > 0, gap / np.where(norm > 0, norm, 1.0), 0.0))
+
+
+def covariance_relative_gap(
+    c: tuple[NDArray[np.float64], ...], tr: NDArray[np.float64], norm: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """:func:`relative_eigengap` of the inertia tensor ``m (tr C · 1 − C)`` from ``C``'s entries.
+
+    ``c`` = (xx, yy, zz, xy, xz, yz), ``tr = tr C`` and ``norm = √(tr² + ‖C‖²_F)``,
+    any shape. The inertia eigenvalues are ``m (tr C − c_k)``, so their gaps are
+    ``m`` times the covariance gaps and their norm is ``Λ = m · norm``. For the
+    traceless ``C − (tr/3) 1`` with ``p² = ‖C − (tr/3) 1‖²_F / 6`` and
+    ``cos 3φ = det(C − (tr/3) 1) / (2p³)``, the eigenvalues are
+    ``2p cos(φ + 2πk/3)`` (Smith 1961) and the smallest gap is
+    ``2√3 p sin(β)`` with ``β = arccos|cos 3φ| / 3 ∈ [0, π/6]`` (no LAPACK
+    call). ``sin β`` is its Taylor polynomial to β⁷ (error < 1e-8 on that
+    range). Near a double eigenvalue the gap is accurate to about √ε relative,
+    plenty for a conditioning measure.
+    """
+    cxx, cyy, czz, cxy, cxz, cyz = c
+    q = tr / 3.0
+    a, b, d = cxx - q, cyy - q, czz - q
+    p2 = norm * norm  # tr² + ‖C‖², so ‖C − q 1‖² = ‖C‖² − tr q = p2 − tr (tr + q)
+    p2 -= tr * (tr + q)
+    np.maximum(p2, 0.0, out=p2)
+    p2 /= 6.0
+    p = np.sqrt(p2)
+    det = a * (b * d - cyz * cyz)
+    det -= cxy * (cxy * d - cyz * cxz)
+    det += cxz * (cxy * cyz - b * cxz)
+    np.abs(det, out=det)
+    p2 *= 2.0 * p  # 2p³
+    p2[p2 == 0] = 1.0  # isotropic: det = 0 too, and the gap below is 0
+    det /= p2
+    np.minimum(det, 1.0, out=det)
+    beta = np.arccos(det, out=det)
+    beta /= 3.0
+    b2 = beta * beta
+    sin_b = 1.0 - b2 / 42.0  # sin β = β (1 − β²/6 (1 − β²/20 (1 − β²/42)))
+    sin_b *= b2 / 20.0
+    np.subtract(1.0, sin_b, out=sin_b)
+    sin_b *= b2 / 6.0
+    np.subtract(1.0, sin_b, out=sin_b)
+    sin_b *= beta
+    sin_b *= p
+    sin_b *= 2.0 * np.sqrt(3.0)
+    sin_b /= norm  # > 0: the cluster is not collinear
+    return sin_b
 
 
 def right_handed(E: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:

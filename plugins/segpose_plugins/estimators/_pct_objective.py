@@ -39,10 +39,27 @@ F is multimodal in α. It is evaluated on a grid over every frame at once. If
 ``g = Λ_s − Λ_0`` changes sign, its first root (smallest α) is refined by the
 Illinois method to machine precision (F = 0 there). Otherwise the grid minima
 of |g| (endpoints included) are refined by solving dg/dα = 0 (analytic
-derivative of the moments) by the Illinois method in the neighbouring cells. Among all evaluated α the
-chosen one is the smallest α whose |g| is within rounding of the smallest
-|g| found (``|g| ≤ |g|_min (1 + TIE_RTOL) + TIE_ATOL Λ_0``): ties (several zeros of F, or a flat F) go to the value
-closest to the rest weights, which is deterministic and invariant.
+derivative of the moments) by the Illinois method in the neighbouring cells.
+
+Ties, within the marker noise
+-----------------------------
+Every evaluated α (grid, root, refined minima) whose |g| is within
+``|g|_min (1 + TIE_RTOL) + TIE_ATOL Λ_0 + NOISE_KAPPA τ`` of the smallest |g|
+found ties with the global minimum. ``τ`` is the standard deviation of g that
+i.i.d. marker noise of standard deviation σ (``noise``) produces, to first
+order with the weights held fixed, at the α of the smallest |g|
+(:func:`noise_sd`); σ = 0 leaves rounding-level ties only. For a near-rigid
+cluster F is flat to within noise over much of ``[0, alpha_max]``, and its
+exact minimiser jumps from frame to frame at random. Among the tied α:
+
+* ``tie_break="conditioning"``: the α whose inertia tensors (now and at rest)
+  have the largest smallest relative eigen-gap (:func:`conditioning_at`): the
+  eigenvector frames of eqs. 1–2 are then the least sensitive to the noise;
+* ``tie_break="smallest_alpha"``: the smallest α, closest to the rest weights.
+
+Both are deterministic and invariant (rigid moves, marker order, units: σ is
+converted to the data's units). σ = 0 with ``"smallest_alpha"`` is the rule of
+the first version (ties within rounding, smallest α).
 """
 
 from __future__ import annotations
@@ -52,10 +69,17 @@ from numpy.typing import NDArray
 
 from segpose.geometry import fit_rigid
 
+from ._pct_axes import covariance_relative_gap
+
 #: Two values of α tie when their |Λ_s − Λ_0| differ by less than TIE_RTOL × the
 #: smaller plus TIE_ATOL × Λ_0 (rounding level: Λ is accurate to ~1e-15 relative).
 TIE_RTOL = 1e-9
 TIE_ATOL = 1e-12
+#: Two values of α also tie when their |Λ_s − Λ_0| differ by less than NOISE_KAPPA
+#: standard deviations of its noise (about 95 % two-sided for a Gaussian).
+NOISE_KAPPA = 2.0
+#: Tie-break rules among the tied α.
+TIE_BREAKS = ("conditioning", "smallest_alpha")
 #: Displacements below this × the cluster's RMS radius count as zero (rigid).
 RIGID_RTOL = 1e-9
 #: Illinois steps on a sign-change bracket (converged to double precision after ~8 in tests).
@@ -152,6 +176,20 @@ def covariance_from_moments(M: NDArray[np.float64]) -> NDArray[np.float64]:
     return C
 
 
+def _covariance_entries(M: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+    """The weighted covariance's entries xx, yy, zz, xy, xz, yz from moments ``M`` (B, 10, ...)."""
+    inv = 1.0 / M[:, 0]
+    mx, my, mz = M[:, 1] * inv, M[:, 2] * inv, M[:, 3] * inv
+    return (
+        M[:, 4] * inv - mx * mx,
+        M[:, 5] * inv - my * my,
+        M[:, 6] * inv - mz * mz,
+        M[:, 7] * inv - mx * my,
+        M[:, 8] * inv - mx * mz,
+        M[:, 9] * inv - my * mz,
+    )
+
+
 def lambda_from_moments(
     M: NDArray[np.float64], n_visible: NDArray[np.float64]
 ) -> NDArray[np.float64]:
@@ -160,18 +198,21 @@ def lambda_from_moments(
     ``n_visible`` (B,) is the number of markers (the weights are normalised to
     mean 1 over them).
     """
-    inv = 1.0 / M[:, 0]
-    mx, my, mz = M[:, 1] * inv, M[:, 2] * inv, M[:, 3] * inv
-    cxx = M[:, 4] * inv - mx * mx
-    cyy = M[:, 5] * inv - my * my
-    czz = M[:, 6] * inv - mz * mz
-    cxy = M[:, 7] * inv - mx * my
-    cxz = M[:, 8] * inv - mx * mz
-    cyz = M[:, 9] * inv - my * mz
+    lam, _ = _lambda_and_conditioning(M, n_visible, False)
+    return lam
+
+
+def _lambda_and_conditioning(
+    M: NDArray[np.float64], n_visible: NDArray[np.float64], conditioning: bool
+) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    """Λ (as :func:`lambda_from_moments`) and, if asked, the relative eigen-gap, sharing C."""
+    c = _covariance_entries(M)
+    cxx, cyy, czz, cxy, cxz, cyz = c
     tr = cxx + cyy + czz
     fro2 = cxx * cxx + cyy * cyy + czz * czz + 2.0 * (cxy * cxy + cxz * cxz + cyz * cyz)
     nv = n_visible.reshape(n_visible.shape + (1,) * (tr.ndim - 1))
-    return np.asarray(nv * np.sqrt(tr * tr + fro2))
+    norm = np.sqrt(tr * tr + fro2)
+    return np.asarray(nv * norm), covariance_relative_gap(c, tr, norm) if conditioning else None
 
 
 def lambda_at(
@@ -179,28 +220,108 @@ def lambda_at(
     u: NDArray[np.float64],
     feats: NDArray[np.float64],
     n_visible: NDArray[np.float64],
-) -> NDArray[np.float64]:
+    conditioning: bool = False,
+) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
     """Λ for several α per frame: ``alpha`` (B, K), ``u`` (B, n), ``feats`` (B, 10·c, n) → (B, c, K).
 
     ``feats`` stacks ``c`` point sets sharing the weights (e.g. now and at rest).
-    Evaluated in chunks of ``CHUNK // K`` frames so that the (chunk, n, K) weights
-    stay in cache without a Python loop over a few frames at a time.
+    With ``conditioning`` (``c`` = 2: now and at rest), also the smaller of the two inertia
+    tensors' relative eigen-gaps (:func:`~._pct_axes.covariance_relative_gap`),
+    (B, K); else None. Evaluated in chunks of ``CHUNK // K`` frames so that the
+    (chunk, n, K) weights stay in cache without a Python loop over a few frames at a time.
     """
     B, K = alpha.shape
     c = feats.shape[1] // 10
     out = np.empty((B, c, K))
+    if conditioning and c != 2:
+        raise ValueError(f"conditioning needs 2 point sets (now, rest), got {c}")
+    cond = np.empty((B, K)) if conditioning else None
     rows = max(1, CHUNK // max(K, 1))
     for s in range(0, B, rows):
         e = min(B, s + rows)
         w = np.exp(u[s:e, :, None] * -alpha[s:e, None, :])  # (b, n, K)
         M = np.matmul(feats[s:e], w).reshape(e - s, c, 10, K)
-        out[s:e] = lambda_from_moments(np.moveaxis(M, 2, 1), n_visible[s:e])
-    return out
+        lam, gap = _lambda_and_conditioning(np.moveaxis(M, 2, 1), n_visible[s:e], conditioning)
+        out[s:e] = lam
+        if cond is not None and gap is not None:
+            np.minimum(gap[:, 0], gap[:, 1], out=cond[s:e])
+    return out, cond
+
+
+def conditioning_at(
+    alpha: NDArray[np.float64],
+    u: NDArray[np.float64],
+    feats: NDArray[np.float64],
+    n_visible: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Smallest relative eigen-gap of the inertia tensors now and at rest (B, K).
+
+    ``alpha`` (B, K), ``feats`` (B, 20, n) = [now; rest]: the smaller of the two
+    tensors' gaps, as the rotation ``R(t) R(0)ᵀ`` needs both eigenvector frames.
+    """
+    cond = lambda_at(alpha, u, feats, n_visible, conditioning=True)[1]
+    assert cond is not None
+    return cond
+
+
+def _lambda_gradient_sq(M: NDArray[np.float64], M2: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``Σ_i |∂Λ/∂x_i|² / m²`` from moments with weights w (``M``, (B, 10)) and w² (``M2``).
+
+    With ``r_i = x_i − μ``, ``A = tr C · 1 + C`` and ``s = Λ / m``:
+    ``∂Λ/∂x_i = m (2 w_i / (W s)) A r_i`` (the weights held fixed; the centroid
+    term vanishes because ``Σ w_i r_i = 0``), so the sum is
+    ``4 tr(A² S₂) / (W² s²)`` with ``S₂ = Σ w_i² r_i r_iᵀ``, a moment of the weights w².
+    """
+    W = M[:, 0]
+    m = [M[:, k] / W for k in (1, 2, 3)]  # weighted mean μ
+    P = [M2[:, k] for k in (1, 2, 3)]  # Σ w² x
+    pairs = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+    c = _covariance_entries(M)
+    s2 = [  # S₂ = Σ w² x xᵀ − μ Pᵀ − P μᵀ + (Σ w²) μ μᵀ, in the order of ``pairs``
+        M2[:, 4 + k] - m[i] * P[j] - P[i] * m[j] + M2[:, 0] * m[i] * m[j]
+        for k, (i, j) in enumerate(pairs)
+    ]
+    tr = c[0] + c[1] + c[2]
+    a = (c[0] + tr, c[1] + tr, c[2] + tr, c[3], c[4], c[5])  # A = C + tr C · 1
+    aa = (  # A², symmetric
+        a[0] * a[0] + a[3] * a[3] + a[4] * a[4],
+        a[3] * a[3] + a[1] * a[1] + a[5] * a[5],
+        a[4] * a[4] + a[5] * a[5] + a[2] * a[2],
+        a[0] * a[3] + a[3] * a[1] + a[4] * a[5],
+        a[0] * a[4] + a[3] * a[5] + a[4] * a[2],
+        a[3] * a[4] + a[1] * a[5] + a[5] * a[2],
+    )
+    inner = aa[0] * s2[0] + aa[1] * s2[1] + aa[2] * s2[2]
+    inner += 2.0 * (aa[3] * s2[3] + aa[4] * s2[4] + aa[5] * s2[5])
+    norm2 = tr * tr + c[0] ** 2 + c[1] ** 2 + c[2] ** 2 + 2.0 * (c[3] ** 2 + c[4] ** 2 + c[5] ** 2)
+    return np.asarray(4.0 * inner / (W * W * norm2))
+
+
+def noise_sd(
+    alpha: NDArray[np.float64],
+    u: NDArray[np.float64],
+    feats: NDArray[np.float64],
+    n_visible: NDArray[np.float64],
+    sigma: float,
+) -> NDArray[np.float64]:
+    """Standard deviation τ (B,) of g = Λ_s − Λ_0 at one α per frame under marker noise σ.
+
+    First-order propagation of i.i.d. Gaussian noise of standard deviation
+    ``sigma`` (trial units) on every coordinate of the markers now *and* at rest
+    (the rest configuration is a measured frame by default; with a noise-free
+    static reference this overstates τ by at most √2), the weights held fixed:
+    ``τ = σ √(|∇_x Λ_s|² + |∇_p Λ_0|²)``. ``feats`` (B, 20, n) = [now; rest].
+    """
+    w = np.exp(-alpha[:, None] * u)
+    MM = np.matmul(feats, np.stack([w, w * w], axis=2))  # (B, 20, 2): weights w and w²
+    now = _lambda_gradient_sq(MM[:, :10, 0], MM[:, :10, 1])
+    rest = _lambda_gradient_sq(MM[:, 10:, 0], MM[:, 10:, 1])
+    return np.asarray(sigma * n_visible * np.sqrt(now + rest))
 
 
 def gap_at(alpha, u, feats, n_visible):  # type: ignore[no-untyped-def]
     """g = Λ_s − Λ_0 (B, K) for ``feats`` (B, 20, n) = [now; rest]."""
-    lam = lambda_at(alpha, u, feats, n_visible)
+    lam = lambda_at(alpha, u, feats, n_visible)[0]
     return lam[:, 0] - lam[:, 1]
 
 
@@ -264,15 +385,32 @@ def minimise_alpha(
     scale: NDArray[np.float64],
     alpha_max: float,
     grid_points: int,
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The globally minimising α (T,) and |Λ_s − Λ_0| there (T,), frames given as rows.
+    noise: float = 0.0,
+    tie_break: str = "smallest_alpha",
+) -> tuple[NDArray[np.float64], ...]:
+    """The chosen global minimiser α (T,) of F and |Λ_s − Λ_0| there, frames given as rows.
 
     ``feats`` (T, 20, n) stacks the moment features now and at rest; ``scale``
-    (T,) is Λ_0 at the rest weights, the unit of the absolute tie tolerance.
+    (T,) is Λ_0 at the rest weights, the unit of the absolute tie tolerance;
+    ``noise`` is the marker noise σ in trial units and ``tie_break`` one of
+    :data:`TIE_BREAKS` (see the module docstring).
+
+    Returns
+    -------
+    alpha, gap : ndarray (T,)
+        The chosen α and |g| there.
+    gap_min : ndarray (T,)
+        The smallest |g| found (the global minimum of √F over the family).
+    tau : ndarray (T,)
+        The noise standard deviation of g at the α of ``gap_min`` (0 if ``noise`` is 0).
     """
     T = u.shape[0]
     grid = np.linspace(0.0, alpha_max, grid_points)
-    g = gap_at(np.broadcast_to(grid, (T, grid_points)), u, feats, nv)
+    by_conditioning = tie_break == "conditioning"
+    lam, cond_grid = lambda_at(
+        np.broadcast_to(grid, (T, grid_points)), u, feats, nv, conditioning=by_conditioning
+    )
+    g = lam[:, 0] - lam[:, 1]
     cand_a = [np.broadcast_to(grid, (T, grid_points))]
     cand_g = [np.abs(g)]
     rows = np.arange(T)
@@ -339,6 +477,25 @@ def minimise_alpha(
 
     A = np.concatenate(cand_a, axis=1)
     G = np.concatenate(cand_g, axis=1)
-    ok = G <= G.min(axis=1, keepdims=True) * (1 + TIE_RTOL) + TIE_ATOL * scale[:, None]
-    choice = np.argmin(np.where(ok, A, np.inf), axis=1)
-    return A[rows, choice], G[rows, choice]
+    best = np.argmin(G, axis=1)
+    g_min = G[rows, best]
+    tol = g_min * (1 + TIE_RTOL) + TIE_ATOL * scale
+    tau = np.zeros(T)
+    if noise > 0:
+        tau = noise_sd(A[rows, best], u, feats, nv, noise)
+        tol = tol + NOISE_KAPPA * tau
+    ok = G <= tol[:, None]
+    choice = np.argmin(np.where(ok, A, np.inf), axis=1)  # the smallest tied α
+    if cond_grid is not None:
+        # The best-conditioned among the tied grid points (their eigen-gaps came with
+        # Λ) and the global minimiser (the other refined minima lie within a grid
+        # cell of a grid point). Computed on every row: nearly all have ties.
+        a_best = A[rows, best]
+        cond = np.where(ok[:, :grid_points], cond_grid, -np.inf)
+        cond = np.concatenate([conditioning_at(a_best[:, None], u, feats, nv), cond], axis=1)
+        alphas = np.concatenate([a_best[:, None], A[:, :grid_points]], axis=1)
+        # equal conditioning (a rigid noise-free cluster): the smallest such α
+        top = cond >= cond.max(axis=1, keepdims=True)
+        pick = np.argmin(np.where(top, alphas, np.inf), axis=1)
+        choice = np.where(pick == 0, best, pick - 1)
+    return A[rows, choice], G[rows, choice], g_min, tau

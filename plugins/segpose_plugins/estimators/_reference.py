@@ -139,7 +139,7 @@ def fill_missing(ref: NDArray[np.float64], markers: MarkerTrajectories) -> NDArr
     x = markers.positions
     vis = markers.visible
     while True:
-        known = np.isfinite(ref).all(axis=1)
+        known: NDArray[np.bool_] = np.asarray(np.isfinite(ref).all(axis=1))
         missing = np.flatnonzero(~known)
         if len(missing) == 0:
             return ref
@@ -174,13 +174,13 @@ def _first_reference(markers: MarkerTrajectories, vis: NDArray[np.bool_]) -> NDA
             return x[t].copy()
     if len(complete):
         raise DataError("the markers are collinear in every complete frame", source=markers.source)
-    t = int(np.argmax(vis.sum(axis=1)))
-    ref = np.where(vis[t][:, None], x[t], np.nan)
+    fullest = int(np.argmax(vis.sum(axis=1)))  # no complete frame: the fullest one
+    ref = np.where(vis[fullest][:, None], x[fullest], np.nan)
     if is_collinear(ref):
         raise DataError(
             "the markers visible in the reference frame are collinear",
             source=markers.source,
-            frame=t,
+            frame=fullest,
         )
     return fill_missing(ref, markers)
 

@@ -20,8 +20,9 @@ from segpose.data import unit_scale
 from segpose.errors import DataError, ParameterError
 from segpose.geometry import COLLINEAR_TOL
 
-from ._pct_axes import SIGNED_PERMUTATIONS, right_handed, track_axes
+from ._pct_axes import SIGNED_PERMUTATIONS, relative_eigengap, right_handed, track_axes
 from ._pct_objective import (
+    TIE_BREAKS,
     covariance_from_moments,
     displacement_scores,
     lambda_from_moments,
@@ -96,11 +97,27 @@ class PCTEstimator(PoseEstimator):
     tracking : {"previous", "rigid_fit"}
         Axis continuity rule: with the previous frame (A4) or with the
         unweighted least-squares fit of each frame.
+    noise_mm : float
+        Standard deviation of the marker noise on each coordinate, mm (≥ 0;
+        converted to the data's units). Values of α whose ``|Λ_s − Λ_0|`` is
+        within ``NOISE_KAPPA`` = 2 noise standard deviations of the global
+        minimum tie with it (see :mod:`segpose_plugins.estimators._pct_objective`).
+        The default, 0.2 mm, is the upper end of the paper's Vicon error
+        (0.1–0.2 mm). 0: ties within rounding only.
+    tie_break : {"smallest_alpha", "conditioning"}
+        Among tied α: the smallest (closest to the rest weights; fast), or the
+        one whose inertia tensors now and at rest have the largest smallest
+        relative eigen-gap (best-determined axes; about 15 % slower).
+        ``noise_mm=0, tie_break="smallest_alpha"`` is the first version's rule.
 
     Notes
     -----
     Diagnostics (per frame): ``alpha``, ``F`` (trial units⁴: Λ is in units², the
-    weights being dimensionless with mean 1), ``lambda0`` (Λ_0 at the chosen α),
+    weights being dimensionless with mean 1), ``F_min`` (the smallest F found
+    over the family; ``F`` exceeds it only by a tie), ``gap_noise`` (τ, the
+    noise standard deviation of ``Λ_s − Λ_0``, trial units²), ``conditioning``
+    (the smaller relative eigen-gap of the two inertia tensors at the chosen
+    α), ``lambda0`` (Λ_0 at the chosen α),
     ``residual_mm`` (RMS distance of the posed rest
     configuration from the markers), ``n_markers``, ``handedness_fixed``,
     ``axes_flipped``, ``axes_reordered``; counts ``n_handedness_fixes``,
@@ -118,6 +135,8 @@ class PCTEstimator(PoseEstimator):
         alpha_max: float = 5.0,
         grid_points: int = 32,
         tracking: str = "rigid_fit",
+        noise_mm: float = 0.2,
+        tie_break: str = "smallest_alpha",
     ) -> None:
         self.reference = reference
         self.reference_frame = reference_frame
@@ -126,6 +145,8 @@ class PCTEstimator(PoseEstimator):
         self.alpha_max = alpha_max
         self.grid_points = grid_points
         self.tracking = tracking
+        self.noise_mm = noise_mm
+        self.tie_break = tie_break
 
     def validate(self) -> None:
         """Check every parameter."""
@@ -146,6 +167,13 @@ class PCTEstimator(PoseEstimator):
             raise ParameterError(
                 self.name, "tracking", f"{self.tracking!r} is not one of {TRACKING}"
             )
+        s = self.noise_mm
+        if isinstance(s, bool) or not isinstance(s, int | float) or not np.isfinite(s) or s < 0:
+            raise ParameterError(self.name, "noise_mm", f"must be a finite number ≥ 0, got {s!r}")
+        if self.tie_break not in TIE_BREAKS:
+            raise ParameterError(
+                self.name, "tie_break", f"{self.tie_break!r} is not one of {TIE_BREAKS}"
+            )
 
     def _solve_block(
         self,
@@ -154,6 +182,7 @@ class PCTEstimator(PoseEstimator):
         vis: np.ndarray,
         nv: np.ndarray,
         scale: np.ndarray,
+        noise: float,
     ) -> tuple[np.ndarray, ...]:
         """Weights, α, F and the eigen-decompositions now and at rest for frames that can be posed."""
         u, R_fit = displacement_scores(p, x, vis)
@@ -161,16 +190,24 @@ class PCTEstimator(PoseEstimator):
         feats = np.empty((x.shape[0], 20, x.shape[1]))
         moment_features(x, vis, out=feats[:, :10])
         rest_moment_features(p, vis, out=feats[:, 10:])
-        alpha, gap = minimise_alpha(
-            u, feats, nv, scale, float(self.alpha_max), int(self.grid_points)
+        alpha, gap, gap_min, tau = minimise_alpha(
+            u,
+            feats,
+            nv,
+            scale,
+            float(self.alpha_max),
+            int(self.grid_points),
+            noise,
+            self.tie_break,
         )
         # Cluster frames now and at rest with the chosen weights, eqs. 1–2.
         w = np.exp(-alpha[:, None] * u) * vis
         M = np.matmul(feats, w[:, :, None])[:, :, 0]
         lam0 = lambda_from_moments(M[:, 10:], nv)
         ev, A = np.linalg.eigh(inertia_from_moments(M[:, :10], nv))
-        _, B = np.linalg.eigh(inertia_from_moments(M[:, 10:], nv))
-        return u, R_fit, alpha, gap, lam0, w, ev, A, B
+        ev0, B = np.linalg.eigh(inertia_from_moments(M[:, 10:], nv))
+        cond = np.minimum(relative_eigengap(ev), relative_eigengap(ev0))
+        return u, R_fit, alpha, gap, gap_min, tau, cond, lam0, w, ev, A, B
 
     def estimate(self, markers: MarkerTrajectories) -> PoseSeries:
         """Estimate the cluster's motion since rest in every frame."""
@@ -204,16 +241,19 @@ class PCTEstimator(PoseEstimator):
         vis_p, nv_p = vis[pos], nv[pos]
 
         # Per block of frames (bounded memory): weights, global minimum, axes now and at rest.
+        noise = float(self.noise_mm) * unit_scale("mm", markers.units)
         parts: list[tuple[np.ndarray, ...]] = []
         for start in range(0, len(pos), BLOCK):
             fr = pos[start : start + BLOCK]
-            parts.append(self._solve_block(p, x[fr], vis[fr], nv[fr], lam0_pat[which[fr]]))
-        u, R_fit, alpha, gap, lam0, w, ev, A, B = (np.concatenate(v) for v in zip(*parts))
+            parts.append(self._solve_block(p, x[fr], vis[fr], nv[fr], lam0_pat[which[fr]], noise))
+        u, R_fit, alpha, gap, gap_min, tau, cond, lam0, w, ev, A, B = (
+            np.concatenate(v) for v in zip(*parts)
+        )
         # Collinear *measured* markers (possible with a static reference) get no pose.
         keep = ~_collinear_from_inertia(ev, nv_p)
         if not keep.all():
-            pos, u, R_fit, alpha, gap, lam0, w, A, B = (
-                v[keep] for v in (pos, u, R_fit, alpha, gap, lam0, w, A, B)
+            pos, u, R_fit, alpha, gap, gap_min, tau, cond, lam0, w, A, B = (
+                v[keep] for v in (pos, u, R_fit, alpha, gap, gap_min, tau, cond, lam0, w, A, B)
             )
             vis_p, nv_p = vis[pos], nv[pos]
             if len(pos) == 0:
@@ -252,6 +292,9 @@ class PCTEstimator(PoseEstimator):
         diagnostics: dict[str, Any] = {
             "alpha": per_frame(alpha, np.nan),
             "F": per_frame(gap**2, np.nan),
+            "F_min": per_frame(gap_min**2, np.nan),
+            "gap_noise": per_frame(tau, np.nan),
+            "conditioning": per_frame(cond, np.nan),
             "lambda0": per_frame(lam0, np.nan),
             "residual_mm": per_frame(rms, np.nan),
             "n_markers": vis.sum(axis=1) if not vis.all() else np.full(T, vis.shape[1]),
