@@ -65,3 +65,9 @@ def test_varargs_are_rejected() -> None:
 
     with pytest.raises(TypeError, match="explicitly"):
         Bad().get_params()
+
+
+def test_label_for_names_an_instance_without_building_it() -> None:
+    assert Demo.label_for({}) == "demo"
+    assert Demo.label_for({"order": 4, "cutoff_hz": 6}) == Demo(order=4).label == "demo[order=4]"
+    assert Demo.label_for(Demo(cutoff_hz=3.5).get_params()) == "demo[cutoff_hz=3.5]"

@@ -21,7 +21,7 @@ from __future__ import annotations
 import inspect
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from typing import Any, ClassVar
 
 import numpy as np
@@ -113,6 +113,25 @@ class Component:
         The default accepts anything; plugins override it.
         """
 
+    @classmethod
+    def label_for(cls, params: Mapping[str, Any]) -> str:
+        """The :attr:`label` an instance built with ``params`` would have, without building it.
+
+        Parameters missing from ``params`` take their defaults. Used by the
+        runner to name cells before any plugin runs.
+        """
+        defaults = cls.param_defaults()
+        shown = {
+            k: v
+            for k, v in params.items()
+            if defaults.get(k, inspect.Parameter.empty) is inspect.Parameter.empty
+            or not _same(v, defaults[k])
+        }
+        if not shown:
+            return cls.name
+        body = ",".join(f"{k}={format_value(shown[k])}" for k in sorted(shown))
+        return f"{cls.name}[{body}]"
+
     @property
     def label(self) -> str:
         """Deterministic name of this configured instance, e.g. ``butterworth[cutoff_hz=6,order=4]``.
@@ -120,18 +139,7 @@ class Component:
         Only parameters that differ from their defaults are shown, sorted by name,
         so the label of a default instance is just the plugin name.
         """
-        defaults = self.param_defaults()
-        shown = {
-            k: v
-            for k, v in self.get_params().items()
-            if defaults.get(k, inspect.Parameter.empty) is inspect.Parameter.empty
-            or not _same(v, defaults[k])
-        }
-        if not shown:
-            return self.name
-        return (
-            f"{self.name}[" + ",".join(f"{k}={format_value(shown[k])}" for k in sorted(shown)) + "]"
-        )
+        return self.label_for(self.get_params())
 
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())

@@ -163,13 +163,7 @@ def _resolve_paths(params: dict[str, Any], base: Path, path: Path, key: str) -> 
 
 
 def _label(cls: type[Component], params: dict[str, Any]) -> str:
-    obj = cls.__new__(cls)
-    for k, v in params.items():
-        setattr(obj, k, v)
-    for k, default in cls.param_defaults().items():
-        if k not in params:
-            setattr(obj, k, default)
-    return obj.label
+    return cls.label_for(params)
 
 
 def _entries(
