@@ -89,3 +89,11 @@ def test_pose_series_valid_and_transform() -> None:
     np.testing.assert_allclose(pts[1, 0], [4, 5, 6])
     with pytest.raises(DataError, match="translations must have shape"):
         PoseSeries(R, np.zeros((3, 3)), rate=10)
+
+
+def test_truth_signals_are_checked_against_the_frames() -> None:
+    m = _markers()
+    t = Trial(m, {"c": ["m0"]}, Truth(signals={"slider_mm": np.arange(10.0)}))
+    assert not t.truth.empty and t.truth.signals["slider_mm"][3] == 3.0
+    with pytest.raises(DataError, match="truth series 'slider_mm' has shape"):
+        Trial(m, {"c": ["m0"]}, Truth(signals={"slider_mm": np.zeros(4)}))

@@ -306,12 +306,18 @@ class Truth:
         (bone-to-lab rotation, bone origin in the lab).
     angles : mapping of str to array_like
         Other reference angle series in degrees, by name (e.g. ``"knee_FE"``).
+    signals : mapping of str to array_like
+        Other measured reference signals, shape (T,), by a name that carries the
+        unit (e.g. ``"slider_mm"``, the pendulum slider's position): not compared
+        with any estimate, but analysed and plotted (e.g. the slider's frequency
+        backbone, Senesh & Wolf 2009 Fig. 2b).
     """
 
     angle_deg: NDArray[np.float64] | None = None
     angle_axis: NDArray[np.float64] | None = None
     poses: Mapping[str, PoseSeries] = field(default_factory=dict)
     angles: Mapping[str, NDArray[np.float64]] = field(default_factory=dict)
+    signals: Mapping[str, NDArray[np.float64]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.angle_deg is not None:
@@ -326,11 +332,14 @@ class Truth:
         object.__setattr__(
             self, "angles", {k: np.asarray(v, dtype=np.float64) for k, v in self.angles.items()}
         )
+        object.__setattr__(
+            self, "signals", {k: np.asarray(v, dtype=np.float64) for k, v in self.signals.items()}
+        )
 
     @property
     def empty(self) -> bool:
         """True when nothing is known."""
-        return self.angle_deg is None and not self.poses and not self.angles
+        return self.angle_deg is None and not self.poses and not self.angles and not self.signals
 
 
 @dataclass(frozen=True, eq=False)
@@ -379,6 +388,12 @@ class Trial:
                 f"truth angle has shape {self.truth.angle_deg.shape}, expected ({T},)",
                 source=self.markers.source,
             )
+        for sname, sig in {**self.truth.angles, **self.truth.signals}.items():
+            if sig.shape != (T,):
+                raise DataError(
+                    f"truth series {sname!r} has shape {sig.shape}, expected ({T},)",
+                    source=self.markers.source,
+                )
         for cname, pose in self.truth.poses.items():
             if pose.n_frames != T:
                 raise DataError(

@@ -280,3 +280,15 @@ def test_conformance(check):
 
 def test_check_plugin_passes():
     check_plugin(segpose.dataset("pendulum", duration_s=2.0, preset="close"))
+
+
+def test_slider_signal_matches_the_appendage_markers():
+    """truth.signals["slider_mm"] is the slider's travel: the appendage markers carry it."""
+    trial = next(segpose.dataset("pendulum", duration_s=5.0, noise_mm=0.0).trials())
+    rod = trial.truth.poses["appendage"]
+    x = trial.cluster("appendage").positions.mean(axis=1)
+    local = np.einsum("tji,tj->ti", rod.rotations, x - rod.translations)
+    s = trial.truth.signals["slider_mm"]
+    assert np.ptp(s) > 10.0
+    # the rod points along −z in rod coordinates: travel away from the hinge is −z
+    assert np.std(local[:, 2] + s) < 1e-6

@@ -273,6 +273,9 @@ class Pendulum(Dataset):
             angle_deg=np.degrees(sim["state"][0]),
             angle_axis=HINGE_AXIS,
             poses={c: rod for c in clusters},
+            # The slider's displacement from its static equilibrium: the "soft tissue"
+            # vibration whose backbone is the paper's Fig. 2b.
+            signals={"slider_mm": (sim["state"][1] - rig.r_eq) * 1000.0},
         )
         e = sim["energy_j"]
         metadata = {
