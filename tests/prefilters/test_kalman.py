@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.signal
 from filterpy.kalman import KalmanFilter, rts_smoother
 from segpose_plugins.prefilters import _taylor
 from segpose_plugins.prefilters._cutoff import harmonic_cutoff
@@ -84,6 +85,23 @@ def test_equals_filterpy_step_by_step_with_noise_and_gaps(order: int, smoother: 
     assert np.nanmax(np.abs(states[..., 0] - expected)) < 1e-6
 
 
+@pytest.mark.parametrize(("order", "smoother"), [(2, False), (3, True)])
+def test_equals_filterpy_when_every_gap_is_predicted(order: int, smoother: bool) -> None:
+    # max_gap_s = inf: long gaps (60 and 380 frames) are predicted, some inside another
+    # gap's transient, which exercises the batched covariance propagation over long gaps
+    mk = gappy_trial()
+    x = mk.positions.copy()
+    x[520:900, 2] = np.nan
+    mk = mk.with_positions(x)
+    kp = KalmanPrefilter(order=order, smoother=smoother, max_gap_s=math.inf)
+    fast = kp.apply(mk).positions
+    vis = mk.visible
+    for i in range(mk.n_markers):
+        for a, b in _segments(vis[:, i], kp._max_gap_frames(mk)):
+            ref = filterpy_reference(mk.positions[a:b, i, 0], vis[a:b, i], kp, mk)
+            assert np.abs(fast[a:b, i, 0] - ref[:, 0]).max() < 1e-6
+
+
 def test_gap_semantics() -> None:
     mk = gappy_trial()
     out = KalmanPrefilter().apply(mk).positions
@@ -123,20 +141,98 @@ def test_filter_states_derivatives_track_a_smooth_motion() -> None:
     assert a_err < 0.1 * amp * w**2
 
 
-def test_equivalent_cutoff_is_the_zero_lag_minus_3db_point() -> None:
-    # a long sine at the equivalent cutoff comes out of the smoother at 1/√2 of its amplitude
-    rate, fc = 120.0, 6.0
+def _sine_gain(kp: KalmanPrefilter, f: float, rate: float = 120.0) -> float:
+    """Amplitude gain of ``kp.apply`` on a long 10 mm sine of ``f`` Hz, away from the ends."""
     t = np.arange(24000) / rate
     pos = np.zeros((len(t), 1, 3))
-    pos[:, 0, 0] = 10 * np.sin(2 * np.pi * fc * t)
-    mk = MarkerTrajectories(pos, ["A"], rate, "mm")
-    out = KalmanPrefilter(smoother=True, equivalent_cutoff_hz=fc).apply(mk).positions[:, 0, 0]
-    mid = slice(2000, -2000)
-    gain = np.sqrt(2 * np.mean(out[mid] ** 2)) / 10
-    assert gain == pytest.approx(1 / np.sqrt(2), abs=2e-3)
-    # the causal filter with the same σ² is documented to pass more
-    out_f = KalmanPrefilter(smoother=False, equivalent_cutoff_hz=fc).apply(mk).positions[:, 0, 0]
-    assert np.sqrt(2 * np.mean(out_f[mid] ** 2)) / 10 > 1.0
+    pos[:, 0, 0] = 10 * np.sin(2 * np.pi * f * t)
+    out = kp.apply(MarkerTrajectories(pos, ["A"], rate, "mm")).positions[2000:-2000, 0, 0]
+    return float(np.sqrt(2 * np.mean(out**2)) / 10)
+
+
+@pytest.mark.parametrize("smoother", [False, True], ids=["filter", "smoother"])
+def test_equivalent_cutoff_is_minus_3db_of_the_estimator_run(smoother: bool) -> None:
+    # issue 4: a sine at the equivalent cutoff comes out of apply at 1/√2 of its amplitude,
+    # for the causal filter (default) and for the smoother
+    kp = KalmanPrefilter(smoother=smoother, equivalent_cutoff_hz=6.0)
+    assert _sine_gain(kp, 6.0) == pytest.approx(1 / np.sqrt(2), abs=2e-3)
+    # the causal response peaks above 1 below the cutoff (documented: +3.6 dB near 2.3 Hz)
+    if not smoother:
+        assert _sine_gain(kp, 2.3) == pytest.approx(10 ** (3.59 / 20), abs=5e-3)
+
+
+def test_cutoff_reference_selects_whose_response_sets_sigma2() -> None:
+    mk = gappy_trial()
+    fc = 6.0
+    filt_s2 = KalmanPrefilter(equivalent_cutoff_hz=fc).sigma2_for(mk)
+    smooth_s2 = KalmanPrefilter(equivalent_cutoff_hz=fc, smoother=True).sigma2_for(mk)
+    assert smooth_s2 > 100 * filt_s2  # the causal-matched filter is far more sluggish
+    for smoother in (False, True):
+        for ref, s2 in (("filter", filt_s2), ("smoother", smooth_s2)):
+            kp = KalmanPrefilter(equivalent_cutoff_hz=fc, smoother=smoother, cutoff_reference=ref)
+            assert kp.sigma2_for(mk) == pytest.approx(s2, rel=1e-12)
+    # the previous behaviour, still available: the causal filter with the smoother's σ²
+    # passes the cutoff above 1 (its −3 dB is near 17 Hz for N = 2)
+    old = KalmanPrefilter(equivalent_cutoff_hz=fc, cutoff_reference="smoother")
+    assert _sine_gain(old, fc) > 1.0
+    assert _sine_gain(old, 17.08) == pytest.approx(1 / np.sqrt(2), abs=3e-3)
+
+
+def _independent_steady_gains(order: int, sigma2: float, rate: float, R: float):
+    """Steady K, A, C of the physical model, by iterating filterpy's predict/update to a fixed point."""
+    dt = 1 / rate
+    m = order + 1
+    kf = KalmanFilter(dim_x=m, dim_z=1)
+    kf.F = _taylor.transition_matrix(order, dt)
+    kf.Q = _taylor.process_noise(order, dt, sigma2)
+    kf.H = np.eye(1, m)
+    kf.R = np.array([[R]])
+    kf.P = np.diag((PRIOR_SCALE * math.sqrt(R) / dt ** np.arange(m)) ** 2)
+    for _ in range(20000):
+        kf.predict()
+        kf.update(np.zeros((1, 1)))
+    P_filt = kf.P.copy()
+    K = kf.K[:, 0].copy()
+    P_pred = kf.F @ P_filt @ kf.F.T + kf.Q
+    C = P_filt @ kf.F.T @ np.linalg.inv(P_pred)
+    A = (np.eye(m) - np.outer(K, kf.H[0])) @ kf.F
+    return K, A, C, kf.F
+
+
+def _freqz_response(order, sigma2, rate, R, f_hz, smoother):
+    """Steady-state position response from scipy.signal.ss2tf + freqz of the gains above."""
+    K, A, C, F = _independent_steady_gains(order, sigma2, rate, R)
+    m = order + 1
+    w = 2 * np.pi * np.atleast_1d(f_hz) / rate
+    # forward: x[k] = A x[k-1] + K z[k], all m state components as outputs
+    num, den = scipy.signal.ss2tf(A, K[:, None], A, K[:, None])
+    X = np.array([scipy.signal.freqz(num[i], den, worN=w)[1] for i in range(m)])
+    if not smoother:
+        return X[0]
+    # backward (anticausal): xs[k] = C xs[k+1] + (I - C F) x[k], output xs[k][0]; in reversed
+    # time it is causal, so its response at ω is the causal one at -ω
+    B = np.eye(m) - C @ F
+    H = np.zeros(len(w), complex)
+    for i in range(m):
+        nb, db = scipy.signal.ss2tf(C, B, C[:1], B[:1], input=i)
+        H += scipy.signal.freqz(nb[0], db, worN=-w)[1] * X[i]
+    return H
+
+
+@pytest.mark.parametrize("order", [1, 2, 3])
+@pytest.mark.parametrize("smoother", [False, True], ids=["filter", "smoother"])
+def test_equivalent_cutoff_against_freqz_of_the_steady_state_gain(
+    order: int, smoother: bool
+) -> None:
+    rate, fc = 120.0, 6.0
+    mk = MarkerTrajectories(np.zeros((10, 1, 3)), ["A"], rate, "mm")
+    kp = KalmanPrefilter(order=order, smoother=smoother, equivalent_cutoff_hz=fc)
+    s2, R = kp.sigma2_for(mk), kp.measurement_std_for(mk) ** 2
+    h = np.abs(_freqz_response(order, s2, rate, R, [fc], smoother))[0]
+    assert h == pytest.approx(1 / np.sqrt(2), abs=1e-6)
+    # and it is the first fall below 1/√2 (the causal response peaks above 1 before it)
+    f = np.linspace(0.01, fc - 0.01, 300)
+    assert (np.abs(_freqz_response(order, s2, rate, R, f, smoother)) > 1 / np.sqrt(2)).all()
 
 
 def test_units_defaults_are_invariant_explicit_values_are_not() -> None:
@@ -188,6 +284,8 @@ def test_auto_mode_uses_the_harmonic_cutoff() -> None:
         ({"smoother": "yes"}, "smoother"),
         ({"max_gap_s": -0.1}, "max_gap_s"),
         ({"max_gap_s": math.nan}, "max_gap_s"),
+        ({"cutoff_reference": "zero-lag"}, "cutoff_reference"),
+        ({"cutoff_reference": None}, "cutoff_reference"),
     ],
 )
 def test_bad_parameters_are_named(params: dict, parameter: str) -> None:
@@ -235,6 +333,10 @@ CONFORMANCE = [
     {"order": 3, "sigma2": 1.0e10},
     {"order": 4, "smoother": True},
     {"cutoff_hz": 20.0, "upper_bound_db": 80.0},
+    {"cutoff_reference": "smoother"},
+    # N = 4 causal with its own −3 dB at 6 Hz settles in ~3 s after a gap, longer than the
+    # check allows (docs/prefilters.md, "Recovery after gaps"): checked with the smoother's σ²
+    {"order": 4, "cutoff_reference": "smoother"},
 ]
 
 
@@ -272,3 +374,20 @@ def test_real_c3d_with_missing_markers(real_data: Path) -> None:
         for a, b in _segments(vis[:, i], kp._max_gap_frames(mk)):
             ref = filterpy_reference(mk.positions[a:b, i, 0], vis[a:b, i], kp, mk)
             assert np.abs(out[a:b, i, 0] - ref[:, 0]).max() < 1e-6
+
+
+@pytest.mark.parametrize("smoother", [False, True])
+def test_default_keeps_the_movement_band_flat(smoother: bool) -> None:
+    """The default (the paper's 20 Hz) passes 0.5–3 Hz within 2.5 % in both modes."""
+    rate = 120.0
+    t = np.arange(0, 40, 1 / rate)
+    default = segpose.prefilter("kalman", smoother=smoother)
+    explicit = segpose.prefilter("kalman", smoother=smoother, equivalent_cutoff_hz=20.0)
+    for f in (0.5, 1.5, 3.0):
+        x = np.zeros((len(t), 1, 3))
+        x[:, 0, 0] = 100 * np.sin(2 * np.pi * f * t)
+        m = segpose.MarkerTrajectories(x, ["a"], rate)
+        y = default.apply(m).positions[:, 0, 0]
+        np.testing.assert_array_equal(y, explicit.apply(m).positions[:, 0, 0])
+        gain = np.ptp(y[int(10 * rate) :]) / 200
+        assert abs(gain - 1) < 0.025, (f, gain)

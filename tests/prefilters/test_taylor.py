@@ -126,3 +126,29 @@ def test_eq7_other_readings_are_transparent_too() -> None:
     assert T.minus3db_frequency(2, lam_0db, True) == 0.5
     lam_m80 = T.lam_from_sigma2(2, dt, T.sigma2_eq7(2, dt, 20.0, -80.0), 0.15**2)
     assert 5.0 < T.minus3db_frequency(2, lam_m80, True) * 120 < 8.0
+
+
+@pytest.mark.parametrize("order", [1, 2, 3, 4])
+@pytest.mark.parametrize("smoother_ref", [False, True])
+def test_batched_riccati_equals_the_step_recursion(order: int, smoother_ref: bool) -> None:
+    # a_priori_covariances (closed form around the steady state for measured runs, F^k P F^kᵀ
+    # + Q_k for gaps) against the Kalman covariance recursion stepped frame by frame
+    lam = T.lam_for_cutoff(order, 0.05, smoother_ref)
+    ss = T.steady_state(order, lam)
+    F, Q, Pss = ss["F"], ss["Q"], ss["P_pred"]
+    P = Pss.copy()
+    gap = 10
+    steps = []
+    for k in range(gap + 400):  # steady, a 10-frame gap, then measurements
+        steps.append(P)
+        if k >= gap:
+            K = P[:, 0] / (P[0, 0] + 1.0)
+            P = P - np.outer(K, P[0])
+        P = F @ P @ F.T + Q
+    steps = np.array(steps)
+    after_gap = T.a_priori_covariances(order, lam, Pss, False, gap)
+    scale = np.abs(Pss).max()
+    assert np.abs(after_gap - steps[1 : gap + 1]).max() <= 1e-12 * np.abs(steps).max()
+    n = min(399, len(T.propagators(order, lam)["Ak"]) - 1)  # until Ā^k has decayed
+    run = T.a_priori_covariances(order, lam, steps[gap], True, n)
+    assert np.abs(run - steps[gap + 1 : gap + 1 + n]).max() <= 1e-12 * scale

@@ -8,16 +8,19 @@ which frames are measured. So:
 1. channels with the same gap pattern share one covariance schedule (the caller groups
    them);
 2. after a transient the recursion reaches its steady state to rounding
-   (``steady_state(...)['tol']``: 1e-13 relative, in the a-priori
-   covariance and in the smoother gain), after which, until the next missing sample, the filter is a linear
+   (``steady_state(...)['tol']``: 1e-11 relative, in the a-priori covariance and in the
+   smoother gain), after which, until the next missing sample, the filter is a linear
    time-invariant (LTI) recursion ``s[k] = A s[k-1] + K z[k]``; it is run with
-   :func:`scipy.signal.lfilter` (:func:`lti_run`), and the transient frames (the start, each
-   gap and the frames after it until the gains converge again) with an explicit per-frame
-   loop vectorised over the channels;
+   :func:`scipy.signal.lfilter` (:func:`._taylor.lti_run`), and the transient frames
+   (the start, each gap and the frames after it until the gains converge again) as one
+   banded triangular solve each;
 3. transients that start from the steady state and see a gap of g frames followed by
    measurements are identical wherever they occur, so they are computed once and cached
    (keyed by the model, the gap length and the initial covariance), as is the start-up
-   transient.
+   transient. A gap inside such a transient keeps the cached frames before it and
+   continues from the cached covariance there (:func:`schedule`), with every frame of a
+   run computed at once by the closed-form Riccati solution of
+   :func:`._taylor.a_priori_covariances` (:func:`_riccati_batched`).
 
 Everything runs in the scaled coordinates of :mod:`._taylor` (state components all
 lengths, covariances in units of the measurement variance), where the model depends on
@@ -27,7 +30,7 @@ the single number ``lam``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 import scipy.linalg
@@ -35,7 +38,14 @@ import scipy.linalg.lapack
 import scipy.signal
 from numpy.typing import NDArray
 
-from ._taylor import steady_state
+from ._taylor import CHUNK, a_priori_covariances, lti_run, propagators, steady_state
+
+#: Measured frames in the first batch of a run beyond the estimated convergence (the
+#: batch is doubled until the covariance has converged).
+FIRST_BATCH = 16
+#: A covariance within this factor of the steady state's scale is propagated in batched
+#: chunks (:func:`_riccati_batched`); nearer the diffuse prior, frame by frame.
+WELL_CONDITIONED = 1e3
 
 
 @dataclass(frozen=True)
@@ -48,37 +58,77 @@ class Transient:
     ``xs_j - C_j xs_{j+1} = (I - C_j F) x_j`` as unit-triangular banded matrices (LAPACK
     band storage), so that a whole transient is one compiled triangular solve
     (:func:`scipy.linalg.lapack.dtbtrs`) instead of a Python loop over its frames.
+    ``P_prior`` lets a transient that another gap interrupts continue from its frame there.
+    ``C`` and ``band_b`` are only needed by the smoother, and computed on first use.
     """
 
     K: NDArray[np.float64]
-    C: NDArray[np.float64]
     measured: NDArray[np.bool_]
     band_f: NDArray[np.float64]
-    band_b: NDArray[np.float64]
+    P_prior: NDArray[np.float64]  # (n + 1, m, m): a-priori covariance of frames 0 … n
+    F: NDArray[np.float64]
+    Q: NDArray[np.float64]
+
+    @cached_property
+    def C(self) -> NDArray[np.float64]:
+        """RTS gains ``P_filt[j] Fᵀ (F P_filt[j] Fᵀ + Q)⁻¹`` (n, m, m)."""
+        n, m = self.K.shape
+        if n == 0:
+            return np.empty((0, m, m))
+        Pa = self.P_prior[:n]
+        Pf = Pa - self.K[:, :, None] * Pa[:, None, 0, :]
+        F = self.F
+        C = Pf @ F.T @ np.linalg.inv(F @ Pf @ F.T + self.Q)
+        C.setflags(write=False)
+        return C
+
+    @cached_property
+    def CK(self) -> NDArray[np.float64]:
+        """``C_j K_{j+1}`` (n-1, m): the smoother's input gain, ``C_j (x_{j+1} - F x_j)`` being
+        ``C_j K_{j+1} ν_{j+1}`` (ν the innovation; 0 where frame j+1 is not measured)."""
+        CK = (self.C[:-1] @ self.K[1:, :, None])[:, :, 0]
+        CK.setflags(write=False)
+        return CK
+
+    @cached_property
+    def band_b(self) -> NDArray[np.float64]:
+        """Band storage (LAPACK upper) of the backward recursion."""
+        b = _band_upper(self.C)
+        b.setflags(write=False)
+        return b
 
 
-def _bands(
-    F: NDArray[np.float64], K: NDArray[np.float64], C: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Band storage of the forward (lower) and backward (upper) transient recursions."""
+def _band_lower(F: NDArray[np.float64], K: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Band storage (LAPACK lower) of the forward transient recursion."""
     n, m = K.shape
     kd = 2 * m - 1
-    A = F[None] - K[:, :, None] * F[0][None, None, :]  # A_j = (I - K_j H) F
     lower = np.zeros((kd + 1, n * m))
-    upper = np.zeros((kd + 1, n * m))
     lower[0] = 1.0
+    if n > 1:
+        A = F[None] - K[1:, :, None] * F[0][None, None, :]  # A_j = (I - K_j H) F
+        j = np.arange(n - 1)[:, None, None]
+        i = np.arange(m)[None, :, None]
+        ell = np.arange(m)[None, None, :]
+        # row (j+1)m+i, column jm+l holds -A_{j+1}[i,l]; LAPACK lower: ab[r-c, c]
+        r, c = (j + 1) * m + i, j * m + ell
+        lower[r - c, c] = -A
+    return lower
+
+
+def _band_upper(C: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Band storage (LAPACK upper) of the backward (smoother) transient recursion."""
+    n, m = C.shape[:2]
+    kd = 2 * m - 1
+    upper = np.zeros((kd + 1, n * m))
     upper[kd] = 1.0
     if n > 1:
         j = np.arange(n - 1)[:, None, None]
         i = np.arange(m)[None, :, None]
         ell = np.arange(m)[None, None, :]
-        # forward: row (j+1)m+i, column jm+l holds -A_{j+1}[i,l]; LAPACK lower: ab[r-c, c]
-        r, c = (j + 1) * m + i, j * m + ell
-        lower[r - c, c] = -A[1:]
-        # backward: row jm+i, column (j+1)m+l holds -C_j[i,l]; LAPACK upper: ab[kd+r-c, c]
+        # row jm+i, column (j+1)m+l holds -C_j[i,l]; LAPACK upper: ab[kd+r-c, c]
         r, c = j * m + i, (j + 1) * m + ell
         upper[kd + r - c, c] = -C[:-1]
-    return lower, upper
+    return upper
 
 
 def _run_riccati(
@@ -104,7 +154,7 @@ def _run_riccati(
     flags = np.asarray(measured, dtype=bool).tolist()
     cap = min(len(flags), 512)
     Karr = np.zeros((cap, m))
-    Pf_arr = np.empty((cap, m * m))
+    Pa_arr = np.empty((cap, m * m))
     n = 0
     converged = False
     p = np.ascontiguousarray(P, dtype=float).ravel()
@@ -123,7 +173,8 @@ def _run_riccati(
         if n == cap:  # grow the buffers
             cap = min(len(flags), 4 * cap)
             Karr = np.concatenate([Karr, np.zeros((cap - n, m))])
-            Pf_arr = np.concatenate([Pf_arr, np.empty((cap - n, m * m))])
+            Pa_arr = np.concatenate([Pa_arr, np.empty((cap - n, m * m))])
+        Pa_arr[n] = p
         if flag:
             # flattened step (vec(F P Fᵀ) = (F ⊗ F) vec(P)): half the cost of matrix calls
             K = p[::m] / (p[0] + 1.0)  # R = 1 in scaled coordinates; p[::m] = P[:, 0]
@@ -131,16 +182,75 @@ def _run_riccati(
             Karr[n] = K
         else:
             pf = p
-        Pf_arr[n] = pf
         n += 1
         p = FF @ pf + q
     Karr = Karr[:n]
-    Pf3 = Pf_arr[:n].reshape(n, m, m)
-    # the a-priori covariance of frame j+1 is F Pf[j] Fᵀ + Q; C[j] = Pf[j] Fᵀ (that)⁻¹
-    C = Pf3 @ FT @ np.linalg.inv(F @ Pf3 @ FT + Q) if n else np.empty((0, m, m))
-    band_f, band_b = _bands(F, Karr, C)
     meas = np.array(flags[:n], dtype=bool)
-    return Transient(Karr, C, meas, band_f, band_b), p.reshape(m, m), converged
+    P_prior = np.concatenate([Pa_arr[:n], p[None]]).reshape(n + 1, m, m)
+    tr = Transient(Karr, meas, _band_lower(F, Karr), P_prior, F, Q)
+    return tr, p.reshape(m, m), converged
+
+
+def _riccati_batched(
+    order: int, lam: float, P: NDArray[np.float64], measured: NDArray[np.bool_]
+) -> tuple[Transient, NDArray[np.float64], bool]:
+    """:func:`_run_riccati` (stopping on convergence) for a well-conditioned start, in chunks.
+
+    The a-priori covariances of a run of measured frames (or of up to :data:`CHUNK`
+    unmeasured ones) are computed at once (:func:`._taylor.a_priori_covariances`), not
+    frame by frame;
+    the convergence test is the same, frame by frame, vectorised over each chunk. Used for
+    transients that start at (or near) the steady state: from the diffuse prior the
+    closed form would lose digits to the prior's 10⁶ scale.
+    """
+    ss = steady_state(order, lam)
+    F, Q, Pss, Css = ss["F"], ss["Q"], ss["P_pred"], ss["C"]
+    tol_P, tol_C = ss["tol"]
+    m = order + 1
+    flags = np.asarray(measured, dtype=bool)
+    L = len(flags)
+    change = np.flatnonzero(flags[1:] != flags[:-1]) + 1
+    pr = propagators(order, lam)
+    longest = len(pr["Ak"]) - 1  # measured frames per batch
+    log_rho = float(np.log(pr["rho"]))
+    seqs = []
+    n, converged, cur = 0, False, np.asarray(P, dtype=float)
+    batch = 0
+    while n < L and not converged:
+        k = int(np.searchsorted(change, n, side="right"))
+        run_end = int(change[k]) if k < len(change) else L
+        if not flags[n]:
+            batch = 0  # a new measured run starts after this gap
+        elif batch == 0:
+            # first batch of a measured run: long enough for the deviation, which decays
+            # about as ρ(Ā)^(2k), to fall below the tolerance
+            dev = float(np.abs(cur - Pss).max())
+            batch = FIRST_BATCH
+            if dev > tol_P:
+                batch += int(np.log(tol_P / dev) / (2.0 * log_rho))
+        c = min(min(batch, longest) if flags[n] else CHUNK, run_end - n)
+        nxt = a_priori_covariances(order, lam, cur, bool(flags[n]), c)  # frames n+1 … n+c
+        seq = np.concatenate([cur[None], nxt[:-1]])  # a-priori of frames n … n+c-1
+        if flags[n]:
+            batch *= 2  # not converged yet: look further ahead next time
+            idx = np.flatnonzero(np.abs(seq - Pss).max(axis=(1, 2)) <= tol_P)
+            for lo in range(0, idx.size, 16):  # the first close frames, 16 at a time
+                Pc = seq[idx[lo : lo + 16]]
+                Kc = Pc[:, :, 0] / (Pc[:, 0, 0] + 1.0)[:, None]
+                Pfc = Pc - Kc[:, :, None] * Pc[:, None, 0, :]
+                Cc = Pfc @ F.T @ np.linalg.inv(F @ Pfc @ F.T + Q)
+                ok = np.abs(Cc - Css).max(axis=(1, 2)) <= tol_C
+                if ok.any():
+                    i = int(idx[lo + int(np.argmax(ok))])
+                    seq, nxt, c, converged = seq[:i], seq[i:], i, True
+                    break
+        seqs.append(seq)
+        n, cur = n + c, nxt[-1] if not converged else nxt[0]
+    Pa = np.concatenate(seqs) if seqs else np.empty((0, m, m))
+    meas = flags[:n]
+    K = np.where(meas[:, None], Pa[:, :, 0] / (Pa[:, 0, 0] + 1.0)[:, None], 0.0)
+    P_prior = np.concatenate([Pa, cur[None]])
+    return Transient(K, meas, _band_lower(F, K), P_prior, F, Q), cur, converged
 
 
 @lru_cache(maxsize=512)
@@ -157,7 +267,7 @@ def _cached_transient(order: int, lam: float, p0: float | None, gap: int) -> tup
         measured[:gap] = False
         tr, _, converged = _run_riccati(order, lam, P, measured, True)
         if converged:
-            for a in (tr.K, tr.C, tr.measured, tr.band_f, tr.band_b):
+            for a in (tr.K, tr.measured, tr.band_f, tr.P_prior):
                 a.setflags(write=False)
             return tr, len(tr.K)
         horizon *= 4
@@ -185,6 +295,7 @@ def schedule(order: int, lam: float, p0: float, measured: NDArray[np.bool_]) -> 
     ss = steady_state(order, lam)
     # next unmeasured frame at or after j (L if none)
     unmeasured = np.flatnonzero(~measured)
+    measured_at = np.flatnonzero(measured)
     blocks: list[Block] = []
     j = 0
     at_steady = False  # is the a-priori covariance of frame j the steady state?
@@ -198,20 +309,32 @@ def schedule(order: int, lam: float, p0: float, measured: NDArray[np.bool_]) -> 
             continue
         # a transient: try the cache first
         if at_steady:
-            after = np.flatnonzero(measured[j:])
-            gap = int(after[0]) if after.size else L - j
+            k = int(np.searchsorted(measured_at, j))
+            gap = (int(measured_at[k]) if k < len(measured_at) else L) - j
             tr, n = _cached_transient(order, lam, None, gap)
         else:
             tr, n = _cached_transient(order, lam, p0, 0) if j == 0 else (None, 0)
-        if tr is not None and np.array_equal(measured[j : j + n], tr.measured[: L - j]):
-            # the whole cached transient, or its beginning where the segment ends inside it
-            blocks.append(Block(j, min(j + n, L), tr))
-            j += n
-            at_steady = True
-            continue
+        if tr is not None:
+            seen = measured[j : j + n]
+            differ = seen != tr.measured[: len(seen)]
+            if not differ.any():
+                # the whole cached transient, or its beginning where the segment ends inside it
+                blocks.append(Block(j, min(j + n, L), tr))
+                j += n
+                at_steady = True
+                continue
+            # another gap interrupts it: its beginning still holds, continue from there
+            r = int(np.argmax(differ))
+            if r:
+                blocks.append(Block(j, j + r, tr))
+                j += r
+            P, at_steady = tr.P_prior[r], False
         # no cached pattern fits: step until converged (or the segment ends)
-        P0 = ss["P_pred"].copy() if at_steady else P
-        tr, P, conv = _run_riccati(order, lam, P0, measured[j:], True)
+        P0 = ss["P_pred"] if at_steady else P
+        if np.abs(P0).max() <= WELL_CONDITIONED * max(1.0, float(np.abs(ss["P_pred"]).max())):
+            tr, P, conv = _riccati_batched(order, lam, P0, measured[j:])
+        else:  # still near the diffuse prior: frame by frame
+            tr, P, conv = _run_riccati(order, lam, P0, measured[j:], True)
         n = len(tr.K)
         blocks.append(Block(j, j + n, tr))
         j += n
@@ -219,93 +342,19 @@ def schedule(order: int, lam: float, p0: float, measured: NDArray[np.bool_]) -> 
     return blocks
 
 
-@lru_cache(maxsize=256)
-def _schur(
-    order: int, lam: float, which: str
-) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
-    """Complex Schur form ``M = Z T Zᴴ`` of the steady ``A`` (filter) or ``C`` (smoother)."""
-    T, Z = scipy.linalg.schur(steady_state(order, lam)[which], output="complex")
-    T.setflags(write=False)
-    Z.setflags(write=False)
-    return T, Z
-
-
-def lti_run(
-    order: int, lam: float, which: str, U: NDArray[np.float64], s_init: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """``s[n] = M s[n-1] + U[n]`` for n = 0 … L-1 with ``s[-1] = s_init``; M = steady ``A`` or ``C``.
-
-    Exact LTI evaluation, numerically stable for poles near 1: in the complex Schur basis
-    (``M = Z T Zᴴ``, Z unitary, T upper triangular) the recursion becomes m first-order
-    recursions ``w_i[n] = t_ii w_i[n-1] + (Zᴴ U[n])_i + Σ_{k>i} t_ik w_k[n-1]``, solved from
-    the last component up by :func:`scipy.signal.lfilter` (zero state) plus the zero-input
-    response ``t_ii^(n+1) w_i[-1]``, kept while it is not negligible. (A transfer-function /
-    direct-form evaluation of the whole system loses ~1/|p(1)| digits, 1e-8 relative for
-    order 4 at low cutoffs.) The constant ``[s_init[0], 0, …]`` is a fixed point once
-    ``(I - M) e₀ s_init[0]`` is subtracted from U, so it is removed first to keep the
-    recursions working on small numbers.
-
-    Parameters
-    ----------
-    U : ndarray (m, L, c)
-        Input; states first (the layout used throughout this module).
-    s_init : ndarray (m, c)
-    """
-    M = steady_state(order, lam)[which]
-    T, Z = _schur(order, lam, which)
-    m, L, c = U.shape
-    off = s_init[0].copy()
-    U = U - (np.eye(m) - M)[:, 0][:, None, None] * off[None, None, :]
-    s0 = s_init.copy()
-    s0[0] -= off
-    Zr, Zi = Z.real, Z.imag
-    Uf = U.reshape(m, L * c)
-    # Zᴴ U with real GEMMs (numpy's complex matmul of thin arrays is ~100x slower)
-    Wu = (Zr.T @ Uf - 1j * (Zi.T @ Uf)).reshape(m, L, c)
-    w0 = Z.conj().T @ s0  # (m, c)
-    W = np.empty_like(Wu)
-    for i in range(m - 1, -1, -1):
-        inp = Wu[i]
-        for k in range(i + 1, m):
-            inp = inp + T[i, k] * np.concatenate([w0[k][None], W[k, :-1]])
-        W[i] = _first_order(complex(T[i, i]), inp)
-        lam_i = complex(T[i, i])
-        n_zi = (
-            L
-            if abs(lam_i) >= 1
-            else min(L, int(np.log(1e-20) / np.log(max(abs(lam_i), 1e-300))) + 1)
-        )
-        W[i, :n_zi] += (lam_i ** np.arange(1, n_zi + 1))[:, None] * w0[i][None, :]
-    S = (Zr @ W.real.reshape(m, L * c) - Zi @ W.imag.reshape(m, L * c)).reshape(m, L, c)
-    S[0] += off
-    return S
-
-
-def _first_order(lam_i: complex, u: NDArray[np.complex128]) -> NDArray[np.complex128]:
-    """Zero-state ``w[n] = λ w[n-1] + u[n]`` along axis 0, with real :func:`lfilter` calls.
-
-    ``1/(1 - λ z⁻¹) = (1 - λ̄ z⁻¹) / (1 - 2 Re λ z⁻¹ + |λ|² z⁻²)``: the numerator is applied
-    to the complex input, the real denominator to its real and imaginary parts at once
-    (scipy's complex lfilter is several times slower than two real ones).
-    """
-    c = u.shape[1]
-    if lam_i.imag == 0.0:
-        num, den = u, [1.0, -lam_i.real]
-    else:
-        num = u.copy()
-        num[1:] -= np.conj(lam_i) * u[:-1]
-        den = [1.0, -2.0 * lam_i.real, abs(lam_i) ** 2]
-    ri = np.concatenate([num.real, num.imag], axis=1)
-    out = scipy.signal.lfilter([1.0], den, ri, axis=0)
-    return out[:, :c] + 1j * out[:, c:]
-
-
 def _solve_band(
-    band: NDArray[np.float64], rhs: NDArray[np.float64], uplo: str
+    band: NDArray[np.float64], rhs: NDArray[np.float64], uplo: str, frames_first: bool = False
 ) -> NDArray[np.float64]:
-    """Solve a unit-triangular banded system for a transient; ``rhs`` (m, n, c) → (m, n, c)."""
-    m, n, c = rhs.shape
-    b = np.ascontiguousarray(rhs.transpose(1, 0, 2)).reshape(n * m, c)
+    """Solve a unit-triangular banded system for a transient; ``rhs`` (m, n, c) → (m, n, c).
+
+    ``frames_first``: ``rhs`` is given as (n, m, c) (the solver's own layout, no copy).
+    """
+    if frames_first:
+        n, m, c = rhs.shape
+    else:
+        m, n, c = rhs.shape
+        rhs = rhs.transpose(1, 0, 2)
+    b = np.ascontiguousarray(rhs).reshape(n * m, c)
     sol, info = scipy.linalg.lapack.dtbtrs(band[:, : n * m], b, uplo=uplo, diag="U")
     if info != 0:  # pragma: no cover - unit diagonal: never singular
         raise RuntimeError(f"banded solve failed (info={info})")

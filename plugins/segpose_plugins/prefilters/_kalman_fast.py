@@ -13,8 +13,9 @@ plus small exact corrections where the steady state does not hold:
   (< 1e-20), and ``s_global`` itself is a short dot product with the state's impulse
   response (older inputs have decayed below rounding);
 * the smoother is written in innovation form, ``xs = x + D`` with
-  ``D_j = C D_{j+1} + C K ν_{j+1}`` in steady blocks (ν the innovation, a second output of
-  the forward recursion), so that its steady part is one more scalar pass, backward.
+  ``D_j = C D_{j+1} + C K ν_{j+1}`` in steady blocks (ν the innovation, obtained from the
+  exact filtered position as ``(z - x̂₀)/(1 - K₀)``), so that its steady part is one more
+  scalar pass, backward.
 
 The result equals :mod:`._kalman_batch` to rounding (tested).
 """
@@ -29,6 +30,11 @@ import scipy.signal
 from numpy.typing import NDArray
 
 from ._kalman_batch import Block, _solve_band
+
+try:  # scipy's compiled SOS kernel, in place on a C-contiguous (signals, samples) array
+    from scipy.signal._sosfilt import _sosfilt as _sosfilt_kernel
+except ImportError:  # pragma: no cover - depends on the scipy version
+    _sosfilt_kernel = None
 from ._taylor import steady_state
 
 #: Tails of the steady recursion are dropped below this (relative to the state).
@@ -99,54 +105,132 @@ def backward_system(order: int, lam: float) -> StateSystem:
     return _make_system(C, CK, [(C[0].copy(), float(CK[0]))])
 
 
-def _state_before(
-    sys: StateSystem, u: NDArray[np.float64], k: int, cols: NDArray[np.intp]
+#: Rows of the batched gathers below are processed this many elements at a time (memory).
+_BATCH_ELEMENTS = 1 << 20
+
+
+def _global_states(
+    sys: StateSystem, u_padded: NDArray[np.float64], ks: NDArray[np.intp], chans: NDArray[np.intp]
 ) -> NDArray[np.float64]:
-    """State ``s[k-1]`` (m, c) of the global zero-state run, from the last ``n_decay`` inputs."""
-    n = min(sys.n_decay, k)
-    if n == 0:
-        return np.zeros((sys.h.shape[1], len(cols)))
-    window = u[k - n : k, cols][::-1]  # u[k-1], u[k-2], …
-    return sys.h[:n].T @ window
+    """States ``s[k-1]`` (P, m) of the global zero-state run, at the pairs ``(ks[p], chans[p])``.
 
-
-def _correct_block(
-    sys: StateSystem,
-    u: NDArray[np.float64],
-    ys: list[NDArray[np.float64]],
-    k0: int,
-    k1: int,
-    cols: NDArray[np.intp],
-    s_init: NDArray[np.float64],
-) -> NDArray[np.float64]:
-    """Make the global outputs exact on ``[k0, k1)`` for ``cols`` given ``s[k0-1] = s_init``.
-
-    Returns the exact state ``s[k1-1]``.
+    ``s[k-1] = Σ_i M^i b u[k-1-i]`` over the last ``n_decay`` inputs (older ones have
+    decayed below rounding); every pair in one batched gather and product.
+    ``u_padded`` is the input preceded by ``n_decay`` rows of zeros, frames contiguous
+    per channel, so that each window is one contiguous copy.
     """
-    corr = s_init - _state_before(sys, u, k0, cols)
-    n = min(k1 - k0, sys.n_decay)
-    for y, rows in zip(ys, sys.rows):
-        y[k0 : k0 + n, cols] += rows[:n] @ corr
-    s_end = _state_before(sys, u, k1, cols)
-    if k1 - k0 < sys.n_decay:
-        s_end = s_end + sys.powers[k1 - k0] @ corr
-    return s_end
+    n = sys.n_decay
+    windows = np.lib.stride_tricks.sliding_window_view(u_padded, n, axis=0)  # (T+1, C, n)
+    out = np.empty((len(ks), sys.h.shape[1]))
+    h_old_first = sys.h[::-1]  # windows run from u[k-n] (oldest) to u[k-1]
+    step = max(1, _BATCH_ELEMENTS // n)
+    for i in range(0, len(ks), step):
+        out[i : i + step] = windows[ks[i : i + step], chans[i : i + step]] @ h_old_first
+    return out
+
+
+def _add_corrections(
+    sys: StateSystem,
+    y: NDArray[np.float64],
+    blocks: list[tuple[int, int, NDArray[np.intp]]],
+    corr: NDArray[np.float64],
+) -> None:
+    """``y[k0 + i, ch] += c M^i corr`` for ``i < min(length, n_decay)``, for every block.
+
+    A block's output with ``s[k0-1] = s_global + corr`` differs from the global zero-state
+    output by this decaying term; ``corr`` (P, m) holds one row per (block, channel), in
+    the order of ``blocks`` = (k0, length, channels). One product for all blocks, then one
+    slice update per block.
+    """
+    n = sys.n_decay
+    vals = corr @ sys.rows[0].T  # (P, n)
+    p = 0
+    for k0, length, cols in blocks:
+        c, nb = len(cols), min(length, n)
+        y[k0 : k0 + nb, cols] += vals[p : p + c, :nb].T
+        p += c
+
+
+def _filter_in_place(sos: NDArray[np.float64], x: NDArray[np.float64]) -> None:
+    """``x[...] = sosfilt(sos, x, axis=0)`` for a column-major ``x`` (frames contiguous).
+
+    Calls scipy's compiled kernel on ``x.T`` directly: :func:`scipy.signal.sosfilt` would
+    copy the input into that layout and allocate the output. Falls back to the public
+    function if the private kernel is not there (other scipy versions).
+    """
+    xt = x.T
+    if _sosfilt_kernel is not None and xt.flags.c_contiguous:
+        zi = np.zeros((xt.shape[0], sos.shape[0], 2))
+        _sosfilt_kernel(np.ascontiguousarray(sos, dtype=float), xt, zi)
+    else:  # pragma: no cover - depends on the scipy version
+        x[...] = scipy.signal.sosfilt(sos, x, axis=0)
+
+
+class _Steady:
+    """The steady blocks of a pass, in visiting order, with their global states precomputed.
+
+    ``ks0``/``ks1`` hold, per (block, channel), the first frame and the frame after the
+    block (in the pass's own time); :meth:`exact` is called once per block in the same
+    order, turns the exact state before the block into the exact state at its end, and
+    records the output correction that :meth:`apply` adds in one batch.
+    """
+
+    def __init__(self, sys: StateSystem, u: NDArray[np.float64], spans: list) -> None:
+        self.sys = sys
+        self.spans = [(k0, k1 - k0, cols) for k0, k1, cols in spans]
+        if spans:
+            k0 = np.concatenate([np.full(len(c), k, dtype=np.intp) for k, _, c in spans])
+            k1 = np.concatenate([np.full(len(c), k, dtype=np.intp) for _, k, c in spans])
+            self.chans = np.concatenate([c for _, _, c in spans]).astype(np.intp)
+            self.k0, self.length = k0, k1 - k0
+            both = _global_states(sys, u, np.concatenate([k0, k1]), np.tile(self.chans, 2))
+            self.s0, self.s1 = both[: len(k0)], both[len(k0) :]
+        self.corr: list[NDArray[np.float64]] = []
+        self.p = 0
+
+    def exact(self, s_init: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Exact state at the block's end (m, c) given the exact state before it."""
+        c = s_init.shape[1]
+        p, self.p = self.p, self.p + c
+        corr = s_init - self.s0[p : p + c].T
+        self.corr.append(corr.T)
+        n = int(self.length[p])
+        s_end = self.s1[p : p + c].T
+        if n < self.sys.n_decay:
+            s_end = s_end + self.sys.powers[n] @ corr
+        return s_end
+
+    def apply(self, y: NDArray[np.float64]) -> None:
+        """Add every recorded correction to the global output ``y``."""
+        if self.corr:
+            _add_corrections(self.sys, y, self.spans, np.vstack(self.corr))
+
+
+def input_buffer(order: int, lam: float, T: int, C: int) -> NDArray[np.float64]:
+    """A buffer for :func:`positions`: ``n_decay + T`` frames × C channels, column-major.
+
+    Its first ``n_decay`` rows are zero; the caller writes the measurements into the last T.
+    """
+    n = forward_system(order, lam).n_decay
+    buf = np.empty((n + T, C), order="F")  # (not np.zeros: the caller fills the rest)
+    buf[:n] = 0.0
+    return buf
 
 
 def positions(
     order: int,
     lam: float,
-    z: NDArray[np.float64],
+    z_buffer: NDArray[np.float64],
     groups: list[tuple[NDArray[np.intp], list[tuple[int, int, list[Block]]]]],
     smoother: bool,
 ) -> NDArray[np.float64]:
-    """Filtered (or smoothed) positions of every channel.
+    """Filtered (or smoothed) positions of every channel, computed in place.
 
     Parameters
     ----------
-    z : ndarray (T, C)
-        Measurements, offset-free (the caller subtracts one value per channel), 0 where
-        not measured.
+    z_buffer : ndarray (n_decay + T, C), from :func:`input_buffer`
+        Zeros, then the measurements, offset-free (the caller subtracts one value per
+        channel), 0 where not measured. **Overwritten**: it holds the result.
     groups : list of (channel indices, segments)
         Channels sharing a gap pattern, and that pattern's segments ``(a, b, blocks)``
         (blocks in segment-local frames, from :func:`._kalman_batch.schedule`).
@@ -154,65 +238,120 @@ def positions(
     Returns
     -------
     ndarray (T, C)
-        NaN outside the segments.
+        A view of ``z_buffer``; NaN outside the segments.
     """
     ss = steady_state(order, lam)
     F, K_ss, C_ss = ss["F"], ss["K"], ss["C"]
-    T = z.shape[0]
     fwd = forward_system(order, lam)
-    # z is 0 where unmeasured, so zeroing the (short) transients leaves the steady input
-    u = z.copy()
-    for cols, segs in groups:
-        for a, _, blocks in segs:
+    u_padded = z_buffer
+    u = u_padded[fwd.n_decay :]
+    T = u.shape[0]
+    bwd = backward_system(order, lam) if smoother else None
+    # the transients' measurements, taken before the steady pass's input (u) is made 0 there:
+    # z is 0 where unmeasured, so zeroing the (short) transients leaves the steady input;
+    # the n_decay leading zero rows let _global_states read whole windows
+    z_tr: list[NDArray[np.float64]] = []
+    z_first: list[NDArray[np.float64]] = []
+    z_after: dict[tuple[int, int], NDArray[np.float64]] = {}  # (group, frame) after a transient
+    for gi, (cols, segs) in enumerate(groups):
+        for a, b, blocks in segs:
+            z_first.append(u[a, cols])
             for bl in blocks:
                 if bl.tr is not None:
+                    z_tr.append(u[a + bl.start : a + bl.stop, cols])
                     u[a + bl.start : a + bl.stop, cols] = 0.0
-    y = scipy.signal.sosfilt(fwd.sos[0], u, axis=0)
-    nu = scipy.signal.sosfilt(fwd.sos[1], u, axis=0) if smoother else y
-    ys = [y, nu] if smoother else [y]
-    out = y  # steady blocks are corrected in place; transients and gaps overwritten below
+                    if smoother and a + bl.stop < b:
+                        z_after[gi, a + bl.stop] = u[a + bl.stop, cols]
+    steady = _Steady(
+        fwd,
+        u_padded,
+        [
+            (a + bl.start, a + bl.stop, cols)
+            for cols, segs in groups
+            for a, _, blocks in segs
+            for bl in blocks
+            if bl.tr is None
+        ],
+    )
+    if bwd is not None:
+        # the smoother's backward input, in reversed time (row n_decay + r is frame T-1-r)
+        # after n_decay zeros (as u_padded): w[j] = ν[j+1] = (z[j+1] - x̂₀[j+1]) / (1 - K₀)
+        # in steady blocks, where the filtered position is exact and, with H = e₀,
+        # x̂₀ = x̂⁻₀ + K₀ (z - x̂⁻₀) fixes the innovation (no second forward pass). Its z
+        # part is taken here, before the forward pass overwrites u.
+        inv_1mk = 1.0 / (1.0 - float(K_ss[0]))
+        wr_padded = np.empty((bwd.n_decay + T, u.shape[1]), order="F")
+        wr_padded[: bwd.n_decay + 1] = 0.0  # the leading zeros, and wr[0] (w[T-1] = 0)
+        wr = wr_padded[bwd.n_decay :]
+        np.multiply(u[:0:-1], inv_1mk, out=wr[1:])  # wr[r] = z[T-r] / (1 - K₀)
+    _filter_in_place(fwd.sos[0], u_padded)  # (the global states above read the input)
+    out = u  # the result replaces the input; steady blocks are corrected in place; transients and gaps overwritten below
     memo = []  # per segment: full states needed by the backward pass
-    for cols, segs in groups:
+    outside: list[tuple[NDArray[np.intp], int, int]] = []  # frames [lo, hi) not estimated
+    next_tr, next_seg = iter(z_tr), iter(z_first)
+    for gi, (cols, segs) in enumerate(groups):
         for a, b, blocks in segs:
             x = np.zeros((order + 1, len(cols)))
-            x[0] = z[a, cols]  # prior mean of the segment's first frame
+            x[0] = next(next_seg)  # prior mean of the segment's first frame
             keep: dict[int, NDArray[np.float64]] = {}  # local frame -> full state (m, c)
             tv: dict[int, NDArray[np.float64]] = {}  # block start -> full states (m, n, c)
+            ztv: dict[int, NDArray[np.float64]] = {}  # block start -> measurements (n, c)
             for bl in blocks:
                 g0, g1 = a + bl.start, a + bl.stop
                 if bl.tr is None:
-                    x = _correct_block(fwd, u, ys, g0, g1, cols, x)
+                    x = steady.exact(x)
                 else:
                     n = bl.stop - bl.start
                     K = bl.tr.K[:n]
-                    zb = z[g0:g1, cols][None]
-                    rhs = K.T[:, :, None] * zb
+                    zb = next(next_tr)
+                    rhs = K[:, :, None] * zb[:, None, :]  # (n, m, c)
+                    # the first frame also sees the state before the block (or the prior)
                     prev = x if bl.start == 0 else F @ x
-                    rhs[:, 0] += prev - K[0][:, None] * prev[0][None, :]
-                    X = _solve_band(bl.tr.band_f, rhs, "L")
+                    rhs[0] += prev - K[0][:, None] * prev[0][None, :]
+                    X = _solve_band(bl.tr.band_f, rhs, "L", frames_first=True)
                     tv[bl.start] = X
+                    ztv[bl.start] = zb
                     out[g0:g1, cols] = X[0]
                     x = X[:, -1]
                 keep[bl.stop - 1] = x
-            memo.append((cols, a, b, blocks, keep, tv))
+            memo.append((cols, a, b, blocks, keep, tv, gi, ztv))
         # NaN outside the segments: before the first, in long gaps, after the last
         edges = [0] + [e for a, b, _ in segs for e in (a, b)] + [T]
         for lo, hi in zip(edges[::2], edges[1::2]):
             if hi > lo:
                 out[lo:hi, cols] = np.nan
+                outside.append((cols, lo, hi))
+    steady.apply(out)
     if not smoother:
         return out
-    bwd = backward_system(order, lam)
-    # backward input: ν[j+1] for frames j whose successor is in the same steady block
-    w = np.zeros_like(z)
-    for cols, a, _, blocks, _, _ in memo:
-        for bl in blocks:
-            if bl.tr is None and bl.stop - bl.start > 1:
-                j0, j1 = a + bl.start, a + bl.stop - 1
-                w[j0:j1, cols] = nu[j0 + 1 : j1 + 1, cols]
-    wr = np.ascontiguousarray(w[::-1])
-    dpos = scipy.signal.sosfilt(bwd.sos[0], wr, axis=0)
-    for cols, a, b, blocks, keep, tv in memo:
+    assert bwd is not None
+    # wr[r] = ν[T-r], valid where frames T-1-r and T-r are in one steady block
+    np.subtract(wr[1:], np.multiply(out[:0:-1], inv_1mk), out=wr[1:])
+    for cols, a, _, blocks, *_ in memo:
+        for bl in blocks:  # w[j] = 0 unless frames j and j+1 are in one steady block
+            g0, g1 = a + bl.start, a + bl.stop
+            if bl.tr is not None:
+                wr[T - g1 : T - g0, cols] = 0.0
+            else:
+                wr[T - g1, cols] = 0.0
+    for cols, lo, hi in outside:  # outside the segments (out is NaN there)
+        wr[T - hi : T - lo, cols] = 0.0
+    # backward steady blocks with more than their last frame: frames start … last-1, in
+    # reversed time r = T-1-j
+    back = _Steady(
+        bwd,
+        wr_padded,
+        [
+            (T - (a + bl.stop - 1), T - (a + bl.start), cols)
+            for cols, a, _, blocks, *_ in memo
+            for bl in reversed(blocks)
+            if bl.tr is None and bl.stop - 1 > bl.start
+        ],
+    )
+    _filter_in_place(bwd.sos[0], wr_padded)
+    dpos = wr
+    adds = []  # the smoothed corrections of those frames, added after back.apply
+    for cols, a, b, blocks, keep, tv, gi, ztv in memo:
         L = b - a
         D_next = np.zeros((order + 1, len(cols)))  # D at the frame after the current block
         for bl in reversed(blocks):
@@ -226,9 +365,8 @@ def positions(
                 gJ = a + J
                 out[gJ, cols] += D_J[0]
                 if J > bl.start:  # frames start … J-1, backward: reverse index r = T-1-j
-                    r0, r1 = T - gJ, T - (a + bl.start)
-                    D_start = _correct_block(bwd, wr, [dpos], r0, r1, cols, D_J)
-                    out[a + bl.start : gJ, cols] += dpos[r0:r1, cols][::-1]
+                    D_start = back.exact(D_J)
+                    adds.append((a + bl.start, gJ, cols))
                 else:
                     D_start = D_J
                 D_next = D_start
@@ -238,43 +376,44 @@ def positions(
                 if n <= 0:
                     continue  # the segment's last frame: D = 0
                 X = tv[bl.start]
-                x_after = (
-                    keep[bl.stop - 1]
-                    if bl.stop == L
-                    else _state_at(bl, blocks, keep, tv, F, K_ss, z, a, cols)
+                m, c = X.shape[0], X.shape[2]
+                rhs = np.empty((n, m, c))
+                if n > 1:  # C_j (x_{j+1} - F x_j) = C_j K_{j+1} ν_{j+1} inside the block
+                    Xf = X.transpose(1, 0, 2)[: n - 1]  # frames first: the solver's layout
+                    nu = ztv[bl.start][1:n] - Xf.transpose(0, 2, 1) @ F[0]
+                    rhs[: n - 1] = bl.tr.CK[: n - 1, :, None] * nu[:, None, :]
+                # the last smoothed frame: x_{j+1} may be the next block's first state
+                x_next = (
+                    X[:, n]
+                    if n < X.shape[1]
+                    else _state_at(bl, keep, tv, F, K_ss, z_after.get((gi, a + bl.stop)))
                 )
-                Xn = (
-                    np.concatenate([X[:, 1:n], x_after[:, None]], axis=1)
-                    if n == X.shape[1]
-                    else X[:, 1 : n + 1]
-                )
-                Xb = X[:, :n]
-                m, c = Xb.shape[0], Xb.shape[2]
-                step = Xn - (F @ Xb.reshape(m, n * c)).reshape(m, n, c)
-                Cj = bl.tr.C[:n]
-                rhs = np.einsum("nij,jnc->inc", Cj, step)
-                rhs[:, -1] += Cj[-1] @ D_next
-                D = _solve_band(bl.tr.band_b, rhs, "U")
+                rhs[n - 1] = bl.tr.C[n - 1] @ (x_next - F @ X[:, n - 1] + D_next)
+                D = _solve_band(bl.tr.band_b, rhs, "U", frames_first=True)
                 out[a + bl.start : a + last, cols] += D[0]
                 D_next = D[:, 0]
+    back.apply(dpos)
+    for j0, j1, cols in adds:
+        out[j0:j1, cols] += dpos[T - j1 : T - j0, cols][::-1]
     return out
 
 
 def _state_at(
     bl: Block,
-    blocks: list[Block],
     keep: dict[int, NDArray[np.float64]],
     tv: dict[int, NDArray[np.float64]],
     F: NDArray[np.float64],
     K_ss: NDArray[np.float64],
-    z: NDArray[np.float64],
-    a: int,
-    cols: NDArray[np.intp],
+    z_k: NDArray[np.float64] | None,
 ) -> NDArray[np.float64]:
-    """Full filtered state at the frame after transient ``bl`` (the first of the next block)."""
+    """Full filtered state at the frame after transient ``bl`` (the first of the next block).
+
+    ``z_k``: the measurements at that frame (needed when a steady block starts there).
+    """
     k = bl.stop
     if k in tv:
         return tv[k][:, 0]
     # a steady block starts at k: x[k] = x[k-1] + K (z[k] - (F x[k-1])₀) predicted from x[k-1]
+    assert z_k is not None
     xp = F @ keep[k - 1]
-    return xp + K_ss[:, None] * (z[a + k, cols] - xp[0])[None, :]
+    return xp + K_ss[:, None] * (z_k - xp[0])[None, :]

@@ -10,6 +10,10 @@ All matrices here are given twice:
   (:func:`scaled_model`). The fast filter works in these coordinates: they are far better
   conditioned (eq. 6 spans ``t_s**1`` to ``t_s**(2N+1)``), and a filter designed for one
   rate and unit serves any other with the same ``lam``.
+
+Also here: batched covariance propagation for the transients (:func:`propagators`,
+:func:`a_priori_covariances`) and the exact steady-state (LTI) recursion of the full
+state (:func:`lti_run`).
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from functools import lru_cache
 
 import numpy as np
 import scipy.linalg
+import scipy.signal
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
@@ -120,7 +125,8 @@ def steady_state(order: int, lam: float) -> dict[str, NDArray[np.float64]]:
         ``P_pred`` (m,m), ``P_filt`` (m,m), ``K`` (m,) Kalman gain, ``A = (I - K H) F``
         (m,m), ``C`` (m,m) RTS smoother gain ``P_filt Fᵀ P_pred⁻¹``, ``F``, ``Q``, and
         ``FF = F ⊗ F`` (the flattened prediction), ``tol`` = [tolerance on P_pred, tolerance on C] within which a transient counts as
-        converged (1e-13 relative, or the recursion's own rounding floor if larger).
+        converged (1e-11 relative, or the recursion's own rounding floor if larger;
+        the position error this allows is ~1e-11 of an innovation, far below 1e-6 mm).
         Arrays are read-only.
     """
     F, Q = scaled_model(order, lam)
@@ -159,8 +165,8 @@ def steady_state(order: int, lam: float) -> dict[str, NDArray[np.float64]]:
         floor_C = max(floor_C, float(np.abs(Ck - C).max()))
     tol = np.array(
         [
-            max(1e-13 * float(np.abs(P).max()), 4.0 * floor_P),
-            max(1e-13 * float(np.abs(C).max()), 4.0 * floor_C),
+            max(1e-11 * float(np.abs(P).max()), 4.0 * floor_P),
+            max(1e-11 * float(np.abs(C).max()), 4.0 * floor_C),
         ]
     )
     out = {"P_pred": P, "P_filt": Pf, "K": K, "A": A, "C": C, "F": F, "Q": Q, "tol": tol, "FF": FF}
@@ -235,3 +241,152 @@ def lam_for_cutoff(order: int, cutoff_norm: float, smoother: bool = False) -> fl
     while g(hi) < 0:
         hi += 8.0
     return math.exp(brentq(g, lo, hi, xtol=1e-12, rtol=1e-12))
+
+
+#: Unmeasured frames propagated per batched step of :func:`a_priori_covariances`.
+CHUNK = 32
+#: The measured-run propagators of :func:`propagators` stop where ``‖Ā^k‖`` is below this.
+DECAYED = 1e-18
+
+
+@lru_cache(maxsize=256)
+def propagators(order: int, lam: float) -> dict[str, NDArray[np.float64]]:
+    """Covariance propagators over k frames, for batched (all frames at once) Riccati steps.
+
+    * unmeasured frames, k = 1 … :data:`CHUNK`: ``P_k = F^k P F^kᵀ + Q_k`` with
+      ``Q_{k+1} = F Q_k Fᵀ + Q``;
+    * measured frames (scaled, R = 1, H = e₀), k = 0 … until ``Ā^k`` has decayed: the
+      Riccati difference equation solved around its steady state,
+      ``P_k = P̄ + Ā^k δ (I + W_k δ)⁻¹ Ā^kᵀ`` with ``δ = P_0 − P̄``, ``Ā = F (I − K̄ H)``
+      and ``W_k = Σ_{i<k} Ā^iᵀ Hᵀ (H P̄ Hᵀ + 1)⁻¹ H Ā^i``. Every term decays or converges,
+      so all frames of a run follow from P_0 without loss of accuracy (tested against the
+      step-by-step recursion to 1e-13 relative).
+    """
+    ss = steady_state(order, lam)
+    F, Q, P, K = ss["F"], ss["Q"], ss["P_pred"], ss["K"]
+    m = order + 1
+    Fk, Qk = [F], [Q]
+    for _ in range(CHUNK - 1):
+        Fk.append(F @ Fk[-1])
+        Qk.append(F @ Qk[-1] @ F.T + Q)
+    Abar = F - np.outer(F @ K, np.eye(m)[0])
+    s = float(P[0, 0]) + 1.0
+    Ak, W = [np.eye(m)], [np.zeros((m, m))]
+    while np.abs(Ak[-1]).max() > DECAYED and len(Ak) < 100_000:
+        h = Ak[-1][0]
+        W.append(W[-1] + np.outer(h, h) / s)
+        Ak.append(Abar @ Ak[-1])
+    out = {
+        "Fk": np.array(Fk),
+        "Qk": np.array(Qk),
+        "Ak": np.array(Ak),
+        "W": np.array(W),
+        "rho": np.array(max(np.abs(np.linalg.eigvals(Abar)).max(), 1e-3)),  # decay per frame
+    }
+    for v in out.values():
+        v.setflags(write=False)
+    return out
+
+
+def a_priori_covariances(
+    order: int, lam: float, P: NDArray[np.float64], measured: bool, n: int
+) -> NDArray[np.float64]:
+    """A-priori covariances of frames 1 … n from that of frame 0, ``P``, all at once.
+
+    All n frames are measured (``measured``; n < ``len(propagators(...)["Ak"])``) or all
+    unmeasured (n ≤ :data:`CHUNK`).
+    """
+    pr = propagators(order, lam)
+    if n > (len(pr["Ak"]) - 1 if measured else CHUNK):
+        raise ValueError(f"{n} frames exceed the propagators' range")
+    if measured:
+        d = P - steady_state(order, lam)["P_pred"]
+        Ak, W = pr["Ak"][1 : n + 1], pr["W"][1 : n + 1]
+        Ad = Ak @ d
+        Mt = np.swapaxes(np.eye(order + 1) + W @ d, 1, 2)
+        X = np.swapaxes(np.linalg.solve(Mt, np.swapaxes(Ad, 1, 2)), 1, 2)  # Ā^k δ M_k⁻¹
+        Pn = steady_state(order, lam)["P_pred"] + X @ np.swapaxes(Ak, 1, 2)
+        return 0.5 * (Pn + np.swapaxes(Pn, 1, 2))
+    Fk = pr["Fk"][:n]
+    return Fk @ P @ np.swapaxes(Fk, 1, 2) + pr["Qk"][:n]
+
+
+@lru_cache(maxsize=256)
+def _schur(
+    order: int, lam: float, which: str
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """Complex Schur form ``M = Z T Zᴴ`` of the steady ``A`` (filter) or ``C`` (smoother)."""
+    T, Z = scipy.linalg.schur(steady_state(order, lam)[which], output="complex")
+    T.setflags(write=False)
+    Z.setflags(write=False)
+    return T, Z
+
+
+def lti_run(
+    order: int, lam: float, which: str, U: NDArray[np.float64], s_init: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``s[n] = M s[n-1] + U[n]`` for n = 0 … L-1 with ``s[-1] = s_init``; M = steady ``A`` or ``C``.
+
+    Exact LTI evaluation, numerically stable for poles near 1: in the complex Schur basis
+    (``M = Z T Zᴴ``, Z unitary, T upper triangular) the recursion becomes m first-order
+    recursions ``w_i[n] = t_ii w_i[n-1] + (Zᴴ U[n])_i + Σ_{k>i} t_ik w_k[n-1]``, solved from
+    the last component up by :func:`scipy.signal.lfilter` (zero state) plus the zero-input
+    response ``t_ii^(n+1) w_i[-1]``, kept while it is not negligible. (A transfer-function /
+    direct-form evaluation of the whole system loses ~1/|p(1)| digits, 1e-8 relative for
+    order 4 at low cutoffs.) The constant ``[s_init[0], 0, …]`` is a fixed point once
+    ``(I - M) e₀ s_init[0]`` is subtracted from U, so it is removed first to keep the
+    recursions working on small numbers.
+
+    Parameters
+    ----------
+    U : ndarray (m, L, c)
+        Input; states first (the layout used throughout this module).
+    s_init : ndarray (m, c)
+    """
+    M = steady_state(order, lam)[which]
+    T, Z = _schur(order, lam, which)
+    m, L, c = U.shape
+    off = s_init[0].copy()
+    U = U - (np.eye(m) - M)[:, 0][:, None, None] * off[None, None, :]
+    s0 = s_init.copy()
+    s0[0] -= off
+    Zr, Zi = Z.real, Z.imag
+    Uf = U.reshape(m, L * c)
+    # Zᴴ U with real GEMMs (numpy's complex matmul of thin arrays is ~100x slower)
+    Wu = (Zr.T @ Uf - 1j * (Zi.T @ Uf)).reshape(m, L, c)
+    w0 = Z.conj().T @ s0  # (m, c)
+    W = np.empty_like(Wu)
+    for i in range(m - 1, -1, -1):
+        inp = Wu[i]
+        for k in range(i + 1, m):
+            inp = inp + T[i, k] * np.concatenate([w0[k][None], W[k, :-1]])
+        W[i] = _first_order(complex(T[i, i]), inp)
+        lam_i = complex(T[i, i])
+        n_zi = (
+            L
+            if abs(lam_i) >= 1
+            else min(L, int(np.log(1e-20) / np.log(max(abs(lam_i), 1e-300))) + 1)
+        )
+        W[i, :n_zi] += (lam_i ** np.arange(1, n_zi + 1))[:, None] * w0[i][None, :]
+    S = (Zr @ W.real.reshape(m, L * c) - Zi @ W.imag.reshape(m, L * c)).reshape(m, L, c)
+    S[0] += off
+    return S
+
+
+def _first_order(lam_i: complex, u: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """Zero-state ``w[n] = λ w[n-1] + u[n]`` along axis 0, with real :func:`lfilter` calls.
+
+    ``1/(1 - λ z⁻¹) = (1 - λ̄ z⁻¹) / (1 - 2 Re λ z⁻¹ + |λ|² z⁻²)``: the numerator is applied
+    to the complex input, the real denominator to its real and imaginary parts at once
+    (scipy's complex lfilter is several times slower than two real ones).
+    """
+    c = u.shape[1]
+    if lam_i.imag == 0.0:
+        num, den = u, [1.0, -lam_i.real]
+    else:
+        num = u.copy()
+        num[1:] -= np.conj(lam_i) * u[:-1]
+        den = [1.0, -2.0 * lam_i.real, abs(lam_i) ** 2]
+    ri = np.concatenate([num.real, num.imag], axis=1)
+    out = scipy.signal.lfilter([1.0], den, ri, axis=0)
+    return out[:, :c] + 1j * out[:, c:]

@@ -16,8 +16,15 @@ from . import _cutoff, _kalman_batch, _kalman_fast, _taylor
 
 #: Measurement noise used when ``measurement_std`` is None: the Vicon figure, in mm.
 DEFAULT_MEASUREMENT_STD_MM = 0.15
-#: −3 dB frequency used when no way of setting σ² is given.
-DEFAULT_EQUIVALENT_CUTOFF_HZ = 6.0
+#: −3 dB frequency used when no way of setting σ² is given: the paper's ω̄ = 20 Hz
+#: (section 3.2). Why not the 6 Hz of gait practice: the causal Taylor filter
+#: over-shoots (+3.6 dB at ≈ 0.38 × its −3 dB frequency for N = 2), so a 6 Hz causal
+#: default would amplify 1.5 Hz motion by 26 %; at 20 Hz the band below 3 Hz passes
+#: within 2 % (measured, docs/prefilters.md). Gait-style smoothing: ``smoother=True,
+#: equivalent_cutoff_hz=6``.
+DEFAULT_EQUIVALENT_CUTOFF_HZ = 20.0
+#: Values of ``cutoff_reference``: whose steady-state response ``equivalent_cutoff_hz`` sets.
+REFERENCES = ("run", "filter", "smoother")
 #: Diffuse prior at the start of each segment: std of the d-th derivative is
 #: ``PRIOR_SCALE · measurement_std / t_s**d`` (e.g. 18 m/s for 0.15 mm at 120 Hz).
 PRIOR_SCALE = 1000.0
@@ -53,13 +60,22 @@ class KalmanPrefilter(Prefilter):
         ω̄ (Hz) and M (dB) of eq. 7, given together (the paper: 20 Hz and 80 dB); see
         :func:`._taylor.sigma2_eq7` for the reading of eq. 7's units.
     equivalent_cutoff_hz : float or None
-        σ² chosen so that the steady-state zero-lag response (that of the RTS smoother,
-        comparable with a forward–backward Butterworth) is −3 dB at this frequency. The same
-        σ² is used with ``smoother=False``; the causal filter then passes more (its −3 dB is
-        near 2.8 × this frequency for N = 2, with a +2.8 dB peak near it).
+        σ² chosen so that the magnitude response of a steady-state estimator is −3 dB
+        (1/√2) at this frequency, in Hz; which estimator is set by ``cutoff_reference``
+        (default: the one that is run). The causal filter's response rises above 1 before
+        it falls (+3.6 dB near 2.3 Hz for N = 2 and a 6 Hz setting): the −3 dB point is the
+        first fall below 1/√2, above that peak.
     smoother : bool
         False: causal forward filter (the paper). True: fixed-interval Rauch–Tung–Striebel
         smoother (zero lag).
+    cutoff_reference : {"run", "filter", "smoother"}
+        Whose steady-state response ``equivalent_cutoff_hz`` (and ``sigma2="auto"``) refers
+        to. ``"run"`` (default): the estimator actually run — the causal filter when
+        ``smoother=False``, the RTS smoother when ``smoother=True``. ``"filter"`` /
+        ``"smoother"``: always that one, e.g. ``"smoother"`` with ``smoother=False`` runs
+        the causal filter with the σ² of a zero-lag 6 Hz smoother (which the causal filter
+        passes up to ≈ 17 Hz, with a +2.8 dB peak, for N = 2). Ignored by the other ways of
+        setting σ².
     max_gap_s : float
         Missing samples are predicted (not updated) through gaps of at most this duration
         (number of missing frames / rate); longer gaps stay NaN and the filter restarts after
@@ -68,7 +84,8 @@ class KalmanPrefilter(Prefilter):
     Notes
     -----
     Exactly one way of setting σ² may be given (``sigma2``; ``cutoff_hz`` with
-    ``upper_bound_db``; ``equivalent_cutoff_hz``); with none, ``equivalent_cutoff_hz = 6``.
+    ``upper_bound_db``; ``equivalent_cutoff_hz``); with none, ``equivalent_cutoff_hz = 20``
+    (the paper's ω̄; see :data:`DEFAULT_EQUIVALENT_CUTOFF_HZ`).
 
     Gaps and initialisation: a marker is missing at a frame if any coordinate is NaN
     (the three coordinates share its visibility). Each maximal stretch of a marker's
@@ -86,7 +103,8 @@ class KalmanPrefilter(Prefilter):
         "State = position + N derivatives (eq. 5), Q from eq. 6. sigma2 from one of: sigma2;\n"
         "cutoff_hz + upper_bound_db (eq. 7; omega in rad/s, M in dB re 1 mm/Hz: the paper's 20 Hz,\n"
         "80 dB give an almost transparent filter); equivalent_cutoff_hz (-3 dB of the steady-state\n"
-        "response; default 6 Hz); sigma2='auto' (harmonic analysis). smoother=True: RTS, zero lag.\n"
+        "response of the estimator run, or cutoff_reference='filter'/'smoother'; default 20 Hz);\n"
+        "sigma2='auto' (harmonic analysis). smoother=True: RTS, zero lag.\n"
         "A marker is missing if any coordinate is NaN; gaps <= max_gap_s are predicted."
     )
 
@@ -100,6 +118,7 @@ class KalmanPrefilter(Prefilter):
         equivalent_cutoff_hz: float | None = None,
         smoother: bool = False,
         max_gap_s: float = 0.1,
+        cutoff_reference: str = "run",
     ) -> None:
         self.order = order
         self.measurement_std = measurement_std
@@ -109,6 +128,7 @@ class KalmanPrefilter(Prefilter):
         self.equivalent_cutoff_hz = equivalent_cutoff_hz
         self.smoother = smoother
         self.max_gap_s = max_gap_s
+        self.cutoff_reference = cutoff_reference
 
     # ------------------------------------------------------------ parameters
     def _err(self, parameter: str, message: str) -> ParameterError:
@@ -154,6 +174,11 @@ class KalmanPrefilter(Prefilter):
             )
         if not isinstance(self.smoother, bool | np.bool_):
             raise self._err("smoother", f"must be True or False, got {self.smoother!r}")
+        if not (isinstance(self.cutoff_reference, str) and self.cutoff_reference in REFERENCES):
+            raise self._err(
+                "cutoff_reference",
+                f"must be one of {', '.join(map(repr, REFERENCES))}, got {self.cutoff_reference!r}",
+            )
         m = self.max_gap_s
         if not (_is_number(m) and (math.isfinite(m) or m == math.inf) and m >= 0):
             raise self._err(
@@ -193,10 +218,17 @@ class KalmanPrefilter(Prefilter):
         else:
             fc = float(self.equivalent_cutoff_hz or DEFAULT_EQUIVALENT_CUTOFF_HZ)
             self._check_frequency("equivalent_cutoff_hz", fc, markers.rate)
-        # defined on the zero-lag (RTS) response whatever the mode: σ² is a property of the
-        # model, not of the pass; the causal filter with the same σ² is less selective
-        # (−3 dB ≈ 2.8 fc at N = 2) and peaks (+2.8 dB near fc) — see docs/prefilters.md
-        return _taylor.lam_for_cutoff(N, fc / markers.rate, True)
+        # issue 4: "the steady-state filter's magnitude response is −3 dB at that frequency";
+        # by default that of the estimator run (a causal-matched σ² is ~900× smaller than a
+        # smoother-matched one at N = 2, 6 Hz / 120 Hz) — see docs/prefilters.md
+        return _taylor.lam_for_cutoff(N, fc / markers.rate, self.cutoff_is_smoother)
+
+    @property
+    def cutoff_is_smoother(self) -> bool:
+        """Whether ``equivalent_cutoff_hz`` refers to the smoother's response (else the filter's)."""
+        if self.cutoff_reference == "run":
+            return bool(self.smoother)
+        return self.cutoff_reference == "smoother"
 
     def sigma2_for(self, markers: MarkerTrajectories) -> float:
         """σ² (units²/s^(2N+1) of ``markers``) the filter uses on ``markers``."""
@@ -249,13 +281,18 @@ class KalmanPrefilter(Prefilter):
         lam = self.noise_ratio(markers)
         N = int(self.order)
         T, n = markers.n_frames, markers.n_markers
-        vis = markers.visible
+        vis = _visible(markers.positions)
         z = markers.positions.reshape(T, 3 * n)
-        meas = np.repeat(vis, 3, axis=1)
         # one offset per channel (its first measurement) keeps the recursions on small numbers
-        first = np.argmax(meas, axis=0)
-        offset = np.where(meas.any(axis=0), z[first, np.arange(3 * n)], 0.0)
-        z0 = np.where(meas, z - offset, 0.0)
+        first = np.repeat(np.argmax(vis, axis=0), 3)
+        offset = np.where(np.repeat(vis.any(axis=0), 3), z[first, np.arange(3 * n)], 0.0)
+        # channels-last but column-major (frames contiguous per channel): the layout the
+        # compiled passes along time read without a transposing copy
+        buffer = _kalman_fast.input_buffer(N, lam, T, 3 * n)
+        z0 = buffer[buffer.shape[0] - T :]
+        np.subtract(z, offset, out=z0)
+        t_miss, i_miss = np.nonzero(~vis)  # few: zero them, not a full-array mask
+        z0[t_miss[:, None], 3 * i_miss[:, None] + np.arange(3)] = 0.0
         groups = []
         for members in self._groups(vis).values():
             cols = (3 * np.array(members)[:, None] + np.arange(3)).reshape(-1)
@@ -265,7 +302,8 @@ class KalmanPrefilter(Prefilter):
                 for a, b in _segments(pattern, self._max_gap_frames(markers))
             ]
             groups.append((cols, segs))
-        out = _kalman_fast.positions(N, lam, z0, groups, bool(self.smoother)) + offset
+        out = _kalman_fast.positions(N, lam, buffer, groups, bool(self.smoother))
+        out += offset
         return markers.with_positions(out.reshape(T, n, 3))
 
     @staticmethod
@@ -280,6 +318,19 @@ class KalmanPrefilter(Prefilter):
         if self.max_gap_s == math.inf:
             return markers.n_frames
         return math.floor(self.max_gap_s * markers.rate + 1e-9)
+
+
+def _visible(pos: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """``MarkerTrajectories.visible`` (all three coordinates finite), several times faster.
+
+    A NaN or inf coordinate makes the sum non-finite; a sum that overflows from finite
+    coordinates (|x| ~ 1e308) is re-checked coordinate by coordinate, so this is exact.
+    """
+    vis = np.isfinite(pos[..., 0] + pos[..., 1] + pos[..., 2])
+    bad = ~vis
+    if bad.any():
+        vis[bad] = np.isfinite(pos[bad]).all(axis=-1)
+    return vis
 
 
 def _segments(measured: NDArray[np.bool_], max_gap: int) -> list[tuple[int, int]]:
