@@ -60,3 +60,13 @@ def test_readme_gives_the_two_commands_and_ci_calls_the_test_one() -> None:
 def test_doc_pages_exist(page: str) -> None:
     path = REPO / "docs" / f"{page}.md"
     assert path.is_file() and len(path.read_text()) > 500, f"docs/{page}.md missing or empty"
+
+
+def test_readme_python_examples_run(capsys) -> None:
+    """The quickstart and the write-your-own-estimator examples work as printed."""
+    blocks = re.findall(r"```python\n(.*?)```", (REPO / "README.md").read_text(), re.S)
+    assert len(blocks) >= 3
+    namespace: dict = {}
+    for block in blocks:
+        exec(compile(block, "README.md", "exec"), namespace)  # check_plugin raises on failure
+    assert "FirstFrameSVD" in namespace and "result" in namespace
