@@ -391,3 +391,78 @@ def test_default_keeps_the_movement_band_flat(smoother: bool) -> None:
         np.testing.assert_array_equal(y, explicit.apply(m).positions[:, 0, 0])
         gain = np.ptp(y[int(10 * rate) :]) / 200
         assert abs(gain - 1) < 0.025, (f, gain)
+
+
+def _segments_frame_by_frame(measured: np.ndarray, max_gap: int) -> list[tuple[int, int]]:
+    """Reference for ``_segments``: walk the frames, counting the current gap."""
+    segs: list[tuple[int, int]] = []
+    start, last, T = None, None, len(measured)
+    for k, seen in enumerate(measured):
+        if not seen:
+            continue
+        if start is None:
+            start = k
+        elif k - last - 1 > max_gap:
+            segs.append((start, last + 1))
+            start = k
+        last = k
+    if start is not None:
+        segs.append((start, T if T - (last + 1) <= max_gap else last + 1))
+    return segs
+
+
+def test_segments_match_a_frame_by_frame_reference() -> None:
+    rng = np.random.default_rng(7)
+    patterns = [np.zeros(0, bool), np.zeros(5, bool), np.ones(5, bool), np.array([False, True])]
+    for _ in range(300):
+        T = int(rng.integers(1, 60))
+        patterns.append(rng.random(T) < rng.uniform(0.2, 0.95))
+    for measured in patterns:
+        for max_gap in (0, 1, 3, 10, 1000):
+            assert _segments(measured, max_gap) == _segments_frame_by_frame(measured, max_gap)
+
+
+@pytest.mark.parametrize("smoother", [False, True])
+def test_markers_sharing_gap_patterns_in_any_order(smoother: bool) -> None:
+    # markers 0 and 3 share one pattern (channels not consecutive: gathered), 1 and 2
+    # another (consecutive: one slice of 6 channels), marker 4 its own
+    m = make_motion(500, 5, seed=11, noise_mm=0.15, artefact_mm=2.0)
+    x = m.markers.positions.copy()
+    for i in (0, 3):
+        x[100:104, i] = np.nan
+        x[300:301, i] = np.nan
+    for i in (1, 2):
+        x[50:58, i] = np.nan
+        x[60:62, i] = np.nan
+    x[:3, 4] = np.nan
+    x[250:290, 4] = np.nan
+    mk = m.markers.with_positions(x)
+    kp = KalmanPrefilter(smoother=smoother, equivalent_cutoff_hz=8.0)
+    fast = kp.apply(mk).positions
+    vis = mk.visible
+    for i in range(mk.n_markers):
+        alone = kp.apply(mk.select([mk.names[i]])).positions[:, 0]
+        assert np.array_equal(np.isnan(alone), np.isnan(fast[:, i]))
+        assert np.nanmax(np.abs(alone - fast[:, i])) < 1e-9
+        for a, b in _segments(vis[:, i], kp._max_gap_frames(mk)):
+            for c in range(3):
+                ref = filterpy_reference(mk.positions[a:b, i, c], vis[a:b, i], kp, mk)
+                assert np.abs(fast[a:b, i, c] - ref[:, 0]).max() < 1e-6
+
+
+def test_visible_shortcut_equals_marker_visibility_with_overflow_and_inf() -> None:
+    from segpose_plugins.prefilters.kalman import _visible
+
+    rng = np.random.default_rng(2)
+    pos = rng.normal(size=(50, 4, 3))
+    pos[3, 0] = [1.5e308, 1.5e308, 0.0]  # finite, but the sum overflows: visible
+    pos[4, 1] = [-1.5e308, -1.5e308, 1.0]
+    pos[5, 2, 1] = np.inf
+    pos[6, 3] = [np.inf, -np.inf, 0.0]  # inf - inf: NaN sum
+    pos[7, 0, 2] = np.nan
+    pos[8, 1] = [1.5e308, 1.5e308, np.nan]
+    T, n, _ = pos.shape
+    z = np.asfortranarray(pos.reshape(T, 3 * n))
+    expected = np.isfinite(pos).all(axis=-1)
+    assert np.array_equal(_visible(z, pos), expected)
+    assert expected[3, 0] and expected[4, 1] and not expected[5, 2]

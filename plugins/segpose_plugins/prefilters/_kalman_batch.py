@@ -29,6 +29,7 @@ the single number ``lam``.
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
@@ -293,24 +294,25 @@ def schedule(order: int, lam: float, p0: float, measured: NDArray[np.bool_]) -> 
     """
     L = len(measured)
     ss = steady_state(order, lam)
-    # next unmeasured frame at or after j (L if none)
-    unmeasured = np.flatnonzero(~measured)
-    measured_at = np.flatnonzero(measured)
+    # frames where visibility changes (few): the next change after j is the next
+    # unmeasured frame when j is measured, the next measured one when it is not
+    changes = (np.flatnonzero(measured[1:] != measured[:-1]) + 1).tolist()
     blocks: list[Block] = []
     j = 0
     at_steady = False  # is the a-priori covariance of frame j the steady state?
     P = p0 * np.eye(order + 1)
     while j < L:
         if at_steady and measured[j]:
-            k = int(np.searchsorted(unmeasured, j))
-            stop = int(unmeasured[k]) if k < len(unmeasured) else L
+            k = bisect.bisect_right(changes, j)
+            stop = changes[k] if k < len(changes) else L
             blocks.append(Block(j, stop, None))
             j = stop  # a-priori of the frame after a steady block is the steady state again
             continue
         # a transient: try the cache first
         if at_steady:
-            k = int(np.searchsorted(measured_at, j))
-            gap = (int(measured_at[k]) if k < len(measured_at) else L) - j
+            # (j is unmeasured here: a measured j after a steady state is a steady block)
+            k = bisect.bisect_right(changes, j)
+            gap = (changes[k] if k < len(changes) else L) - j
             tr, n = _cached_transient(order, lam, None, gap)
         else:
             tr, n = _cached_transient(order, lam, p0, 0) if j == 0 else (None, 0)

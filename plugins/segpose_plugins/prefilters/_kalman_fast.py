@@ -22,6 +22,7 @@ The result equals :mod:`._kalman_batch` to rounding (tested).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -98,10 +99,14 @@ def forward_system(order: int, lam: float) -> StateSystem:
 
 @lru_cache(maxsize=128)
 def backward_system(order: int, lam: float) -> StateSystem:
-    """Steady smoother correction ``D[j] = C D[j+1] + C K ν[j+1]``; output its position ``e₀ᵀ D``."""
+    """Steady smoother correction ``D[j] = C D[j+1] + C K ν[j+1]``; output its position ``e₀ᵀ D``.
+
+    Its input is ``(1 - K₀) ν = z - x̂₀`` (measurement minus filtered position): the
+    factor ``1 / (1 - K₀)`` is folded into the input gain, which saves a full-array pass.
+    """
     ss = steady_state(order, lam)
     C, K = ss["C"], ss["K"]
-    CK = C @ K
+    CK = C @ K / (1.0 - float(K[0]))
     return _make_system(C, CK, [(C[0].copy(), float(CK[0]))])
 
 
@@ -146,7 +151,7 @@ def _add_corrections(
     vals = corr @ sys.rows[0].T  # (P, n)
     p = 0
     for k0, length, cols in blocks:
-        c, nb = len(cols), min(length, n)
+        c, nb = _width(cols), min(length, n)
         y[k0 : k0 + nb, cols] += vals[p : p + c, :nb].T
         p += c
 
@@ -179,9 +184,10 @@ class _Steady:
         self.sys = sys
         self.spans = [(k0, k1 - k0, cols) for k0, k1, cols in spans]
         if spans:
-            k0 = np.concatenate([np.full(len(c), k, dtype=np.intp) for k, _, c in spans])
-            k1 = np.concatenate([np.full(len(c), k, dtype=np.intp) for _, k, c in spans])
-            self.chans = np.concatenate([c for _, _, c in spans]).astype(np.intp)
+            widths = [_width(c) for _, _, c in spans]
+            k0 = np.repeat(np.array([k for k, _, _ in spans], dtype=np.intp), widths)
+            k1 = np.repeat(np.array([k for _, k, _ in spans], dtype=np.intp), widths)
+            self.chans = np.concatenate([_columns(c) for _, _, c in spans]).astype(np.intp)
             self.k0, self.length = k0, k1 - k0
             both = _global_states(sys, u, np.concatenate([k0, k1]), np.tile(self.chans, 2))
             self.s0, self.s1 = both[: len(k0)], both[len(k0) :]
@@ -206,6 +212,21 @@ class _Steady:
             _add_corrections(self.sys, y, self.spans, np.vstack(self.corr))
 
 
+_SCRATCH = threading.local()
+
+
+def _scratch(rows: int, cols: int) -> NDArray[np.float64]:
+    """A column-major work array reused by this thread's calls (not returned to callers).
+
+    Per thread, so that concurrent calls (dask's threaded scheduler) never share it.
+    """
+    buf = getattr(_SCRATCH, "buf", None)
+    if buf is None or buf.shape != (rows, cols):
+        buf = np.empty((rows, cols), order="F")
+        _SCRATCH.buf = buf
+    return buf
+
+
 def input_buffer(order: int, lam: float, T: int, C: int) -> NDArray[np.float64]:
     """A buffer for :func:`positions`: ``n_decay + T`` frames × C channels, column-major.
 
@@ -221,7 +242,7 @@ def positions(
     order: int,
     lam: float,
     z_buffer: NDArray[np.float64],
-    groups: list[tuple[NDArray[np.intp], list[tuple[int, int, list[Block]]]]],
+    groups: list[tuple[slice | NDArray[np.intp], list[tuple[int, int, list[Block]]]]],
     smoother: bool,
 ) -> NDArray[np.float64]:
     """Filtered (or smoothed) positions of every channel, computed in place.
@@ -231,7 +252,7 @@ def positions(
     z_buffer : ndarray (n_decay + T, C), from :func:`input_buffer`
         Zeros, then the measurements, offset-free (the caller subtracts one value per
         channel), 0 where not measured. **Overwritten**: it holds the result.
-    groups : list of (channel indices, segments)
+    groups : list of (channel indices or a slice of channels, segments)
         Channels sharing a gap pattern, and that pattern's segments ``(a, b, blocks)``
         (blocks in segment-local frames, from :func:`._kalman_batch.schedule`).
 
@@ -242,6 +263,9 @@ def positions(
     """
     ss = steady_state(order, lam)
     F, K_ss, C_ss = ss["F"], ss["K"], ss["C"]
+    # a group's channels as a slice where consecutive (one marker, or neighbours): the
+    # per-block reads and writes below are then views, not gathers and scatters
+    groups = [(_as_index(cols), segs) for cols, segs in groups]
     fwd = forward_system(order, lam)
     u_padded = z_buffer
     u = u_padded[fwd.n_decay :]
@@ -255,13 +279,13 @@ def positions(
     z_after: dict[tuple[int, int], NDArray[np.float64]] = {}  # (group, frame) after a transient
     for gi, (cols, segs) in enumerate(groups):
         for a, b, blocks in segs:
-            z_first.append(u[a, cols])
+            z_first.append(np.array(u[a, cols]))  # (copies: u is overwritten)
             for bl in blocks:
                 if bl.tr is not None:
-                    z_tr.append(u[a + bl.start : a + bl.stop, cols])
+                    z_tr.append(np.array(u[a + bl.start : a + bl.stop, cols]))
                     u[a + bl.start : a + bl.stop, cols] = 0.0
                     if smoother and a + bl.stop < b:
-                        z_after[gi, a + bl.stop] = u[a + bl.stop, cols]
+                        z_after[gi, a + bl.stop] = np.array(u[a + bl.stop, cols])
     steady = _Steady(
         fwd,
         u_padded,
@@ -275,23 +299,22 @@ def positions(
     )
     if bwd is not None:
         # the smoother's backward input, in reversed time (row n_decay + r is frame T-1-r)
-        # after n_decay zeros (as u_padded): w[j] = ν[j+1] = (z[j+1] - x̂₀[j+1]) / (1 - K₀)
+        # after n_decay zeros (as u_padded): w[j] = (1 - K₀) ν[j+1] = z[j+1] - x̂₀[j+1]
         # in steady blocks, where the filtered position is exact and, with H = e₀,
         # x̂₀ = x̂⁻₀ + K₀ (z - x̂⁻₀) fixes the innovation (no second forward pass). Its z
         # part is taken here, before the forward pass overwrites u.
-        inv_1mk = 1.0 / (1.0 - float(K_ss[0]))
-        wr_padded = np.empty((bwd.n_decay + T, u.shape[1]), order="F")
+        wr_padded = _scratch(bwd.n_decay + T, u.shape[1])
         wr_padded[: bwd.n_decay + 1] = 0.0  # the leading zeros, and wr[0] (w[T-1] = 0)
         wr = wr_padded[bwd.n_decay :]
-        np.multiply(u[:0:-1], inv_1mk, out=wr[1:])  # wr[r] = z[T-r] / (1 - K₀)
+        np.copyto(wr[1:], u[:0:-1])  # wr[r] = z[T-r] (1/(1 - K₀) is in bwd's input gain)
     _filter_in_place(fwd.sos[0], u_padded)  # (the global states above read the input)
     out = u  # the result replaces the input; steady blocks are corrected in place; transients and gaps overwritten below
     memo = []  # per segment: full states needed by the backward pass
-    outside: list[tuple[NDArray[np.intp], int, int]] = []  # frames [lo, hi) not estimated
+    outside: list[tuple[slice | NDArray[np.intp], int, int]] = []  # frames [lo, hi) not estimated
     next_tr, next_seg = iter(z_tr), iter(z_first)
     for gi, (cols, segs) in enumerate(groups):
         for a, b, blocks in segs:
-            x = np.zeros((order + 1, len(cols)))
+            x = np.zeros((order + 1, _width(cols)))
             x[0] = next(next_seg)  # prior mean of the segment's first frame
             keep: dict[int, NDArray[np.float64]] = {}  # local frame -> full state (m, c)
             tv: dict[int, NDArray[np.float64]] = {}  # block start -> full states (m, n, c)
@@ -325,8 +348,8 @@ def positions(
     if not smoother:
         return out
     assert bwd is not None
-    # wr[r] = ν[T-r], valid where frames T-1-r and T-r are in one steady block
-    np.subtract(wr[1:], np.multiply(out[:0:-1], inv_1mk), out=wr[1:])
+    # wr[r] = (1 - K₀) ν[T-r], valid where frames T-1-r and T-r are in one steady block
+    np.subtract(wr[1:], out[:0:-1], out=wr[1:])
     for cols, a, _, blocks, *_ in memo:
         for bl in blocks:  # w[j] = 0 unless frames j and j+1 are in one steady block
             g0, g1 = a + bl.start, a + bl.stop
@@ -353,7 +376,7 @@ def positions(
     adds = []  # the smoothed corrections of those frames, added after back.apply
     for cols, a, b, blocks, keep, tv, gi, ztv in memo:
         L = b - a
-        D_next = np.zeros((order + 1, len(cols)))  # D at the frame after the current block
+        D_next = np.zeros((order + 1, _width(cols)))  # D at the frame after the current block
         for bl in reversed(blocks):
             if bl.tr is None:
                 if bl.stop == L:  # the segment ends inside this block: D[L-1] = 0
@@ -396,6 +419,26 @@ def positions(
     for j0, j1, cols in adds:
         out[j0:j1, cols] += dpos[T - j1 : T - j0, cols][::-1]
     return out
+
+
+def _as_index(cols: slice | NDArray[np.intp]) -> slice | NDArray[np.intp]:
+    """``cols`` as a slice when it is a run of consecutive channels, else unchanged."""
+    if isinstance(cols, slice):
+        return cols
+    cols = np.asarray(cols, dtype=np.intp)
+    if cols.size and np.array_equal(cols, np.arange(cols[0], cols[0] + cols.size)):
+        return slice(int(cols[0]), int(cols[0]) + cols.size)
+    return cols
+
+
+def _width(cols: slice | NDArray[np.intp]) -> int:
+    """Number of channels selected by ``cols`` (a slice from :func:`_as_index`, or indices)."""
+    return cols.stop - cols.start if isinstance(cols, slice) else len(cols)
+
+
+def _columns(cols: slice | NDArray[np.intp]) -> NDArray[np.intp]:
+    """Channel indices selected by ``cols`` (a slice from :func:`_as_index`, or indices)."""
+    return np.arange(cols.start, cols.stop) if isinstance(cols, slice) else np.asarray(cols)
 
 
 def _state_at(

@@ -281,21 +281,31 @@ class KalmanPrefilter(Prefilter):
         lam = self.noise_ratio(markers)
         N = int(self.order)
         T, n = markers.n_frames, markers.n_markers
-        vis = _visible(markers.positions)
         z = markers.positions.reshape(T, 3 * n)
-        # one offset per channel (its first measurement) keeps the recursions on small numbers
-        first = np.repeat(np.argmax(vis, axis=0), 3)
-        offset = np.where(np.repeat(vis.any(axis=0), 3), z[first, np.arange(3 * n)], 0.0)
         # channels-last but column-major (frames contiguous per channel): the layout the
         # compiled passes along time read without a transposing copy
         buffer = _kalman_fast.input_buffer(N, lam, T, 3 * n)
         z0 = buffer[buffer.shape[0] - T :]
-        np.subtract(z, offset, out=z0)
-        t_miss, i_miss = np.nonzero(~vis)  # few: zero them, not a full-array mask
+        np.copyto(z0, z)  # (the one transposing copy; the passes below read columns)
+        vis = _visible(z0, markers.positions)
+        # one offset per channel (its first measurement) keeps the recursions on small numbers
+        first_seen = np.argmax(vis, axis=0)  # 0 for a marker never seen
+        seen = vis[first_seen, np.arange(n)]
+        first = np.repeat(first_seen, 3)
+        offset = np.where(np.repeat(seen, 3), z[first, np.arange(3 * n)], 0.0)
+        z0 -= offset
+        # few: zero them, not a full-array mask; rows first (a cheap reduction), then
+        # the markers missing in those rows
+        rows = np.flatnonzero(~vis.all(axis=1))
+        t_miss, i_miss = np.nonzero(~vis[rows])
+        t_miss = rows[t_miss]
         z0[t_miss[:, None], 3 * i_miss[:, None] + np.arange(3)] = 0.0
         groups = []
         for members in self._groups(vis).values():
-            cols = (3 * np.array(members)[:, None] + np.arange(3)).reshape(-1)
+            if members == list(range(members[0], members[0] + len(members))):
+                cols: slice | NDArray[np.intp] = slice(3 * members[0], 3 * (members[-1] + 1))
+            else:  # markers sharing a pattern that are not neighbours: gathered
+                cols = (3 * np.array(members)[:, None] + np.arange(3)).reshape(-1)
             pattern = vis[:, members[0]]
             segs = [
                 (a, b, _kalman_batch.schedule(N, lam, PRIOR_SCALE**2, pattern[a:b]))
@@ -320,16 +330,22 @@ class KalmanPrefilter(Prefilter):
         return math.floor(self.max_gap_s * markers.rate + 1e-9)
 
 
-def _visible(pos: NDArray[np.float64]) -> NDArray[np.bool_]:
+def _visible(z: NDArray[np.float64], pos: NDArray[np.float64]) -> NDArray[np.bool_]:
     """``MarkerTrajectories.visible`` (all three coordinates finite), several times faster.
 
-    A NaN or inf coordinate makes the sum non-finite; a sum that overflows from finite
-    coordinates (|x| ~ 1e308) is re-checked coordinate by coordinate, so this is exact.
+    ``z`` holds the same numbers as ``pos`` (T, n, 3), as (T, 3n) and column-major (read
+    column by column). A NaN or inf coordinate makes the sum non-finite; an infinite sum
+    may also come from finite coordinates that overflow (|x| ~ 1e308): those (a NaN sum
+    never does) are re-checked coordinate by coordinate, so this is exact.
     """
-    vis = np.isfinite(pos[..., 0] + pos[..., 1] + pos[..., 2])
-    bad = ~vis
-    if bad.any():
-        vis[bad] = np.isfinite(pos[bad]).all(axis=-1)
+    with np.errstate(over="ignore", invalid="ignore"):  # (inf sums are handled below)
+        total = z[:, 0::3] + z[:, 1::3]
+        total += z[:, 2::3]
+    vis = np.isfinite(total)
+    overflow = np.isinf(total)
+    if overflow.any():  # (nonzero only then: it costs as much as the rest here)
+        t_inf, i_inf = np.nonzero(overflow)
+        vis[t_inf, i_inf] = np.isfinite(pos[t_inf, i_inf]).all(axis=-1)
     return vis
 
 
@@ -339,13 +355,20 @@ def _segments(measured: NDArray[np.bool_], max_gap: int) -> list[tuple[int, int]
     A trailing gap of at most ``max_gap`` frames is included (predicted); longer gaps and
     frames before the first measurement are left out.
     """
-    idx = np.flatnonzero(measured)
-    if idx.size == 0:
-        return []
-    breaks = np.flatnonzero(np.diff(idx) - 1 > max_gap)
-    starts = np.concatenate([[idx[0]], idx[breaks + 1]])
-    stops = np.concatenate([idx[breaks] + 1, [idx[-1] + 1]])
+    measured = np.asarray(measured, dtype=bool)
     T = len(measured)
+    if T == 0:
+        return []
+    # runs of equal visibility from the (few) changes: no full-length index arrays
+    edges = np.flatnonzero(measured[1:] != measured[:-1]) + 1
+    bounds = np.concatenate([[0], edges, [T]])
+    is_run = measured[bounds[:-1]]
+    run_starts, run_stops = bounds[:-1][is_run], bounds[1:][is_run]
+    if run_starts.size == 0:
+        return []
+    breaks = np.flatnonzero(run_starts[1:] - run_stops[:-1] > max_gap)
+    starts = np.concatenate([run_starts[:1], run_starts[breaks + 1]])
+    stops = np.concatenate([run_stops[breaks], run_stops[-1:]])
     if T - stops[-1] <= max_gap:
         stops[-1] = T
     return [(int(a), int(b)) for a, b in zip(starts, stops)]
