@@ -59,3 +59,20 @@ def test_joint_angle_errors_match_a_known_rotation(tmp_path: Path) -> None:
     # no matching pair of clusters: no row
     plan["joints"][0]["distal"] = "*_foot"
     assert joints_table(pd.DataFrame(cells), plan, store).empty
+
+
+def test_matrix_to_quaternion_matches_scipy_including_half_turns() -> None:
+    from scipy.spatial.transform import Rotation
+
+    from segpose.runner.joints import matrix_to_quaternion
+
+    R = Rotation.random(5000, random_state=3).as_matrix()
+    # every branch of Shepperd's method: identity (w pivot) and half turns (x, y, z pivots)
+    R[:4] = [np.eye(3), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])]
+    R[4] = axis_angle_matrix([1, 1, 0], np.radians(179.9))
+    q = matrix_to_quaternion(R)
+    ref = Rotation.from_matrix(R).as_quat()
+    sign = np.sign(np.sum(q * ref, axis=1))  # q and −q are the same rotation
+    np.testing.assert_allclose(q, sign[:, None] * ref, atol=1e-14, rtol=0)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-15)
+    np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), R, atol=1e-14, rtol=0)

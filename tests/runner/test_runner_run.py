@@ -22,6 +22,7 @@ from segpose.runner.executors import DaskExecutor, make_executor
 from segpose.runner.experiment import parse_experiment
 from segpose.runner.pipeline import CellJob, Settings, compute_cell
 from segpose.runner.run import run_experiment
+from segpose.runner.store import CellStore
 from segpose.runner.tables import TIMING_COLUMNS
 
 REPO = HERE.parents[1]
@@ -29,10 +30,8 @@ REPO = HERE.parents[1]
 
 def _tables(out: Path) -> dict[str, pd.DataFrame]:
     cells = pd.read_parquet(out / "cells.parquet").drop(columns=list(TIMING_COLUMNS))
-    series = {
-        k: pd.read_parquet(out / "series" / f"{k}.parquet")
-        for k in cells.loc[cells.status == "ok", "key"]
-    }
+    store = CellStore(out)
+    series = {k: store.series(store.read(k) or {}) for k in cells.loc[cells.status == "ok", "key"]}
     return {
         "cells": cells,
         "apexes": pd.read_parquet(out / "apexes.parquet"),
@@ -272,7 +271,12 @@ def test_report_is_rebuilt_from_stored_results_without_recomputing(tmp_path: Pat
                 else pd.read_csv(out / f"{name}.csv")
             )
             assert list(df.columns[: len(first)]) == first, (name, ext)
-    assert len(list((out / "series").glob("*.parquet"))) == 16
+    assert len(list((out / "series").glob("*.arrow"))) == 16
+    # the series read back with pandas alone (Arrow IPC = Feather v2), bit-identical
+    key = pd.read_parquet(out / "cells.parquet")["key"].iloc[0]
+    s = pd.read_feather(out / "series" / f"{key}.arrow")
+    pd.testing.assert_frame_equal(s, CellStore(out).series({"series": f"series/{key}.arrow"}))
+    assert {"time_s", "true_deg", "est_deg", "orientation_err_deg", "bone_qw"} <= set(s.columns)
     man = json.loads((out / "manifest.json").read_text())
     assert {"experiment", "versions", "seeds", "timings", "platform"} <= set(man)
     before = {p.name: p.stat().st_mtime_ns for p in (out / "store").iterdir()}

@@ -130,11 +130,15 @@ def cell_key(
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
-def trial_ids(dataset: PluginSpec, trials: Sequence[Trial]) -> list[str]:
-    """The trial component of the cell names of ``trials`` (one per trial)."""
+def trial_ids(dataset: PluginSpec | str, trials: Sequence[Trial]) -> list[str]:
+    """The trial component of the cell names of ``trials`` (one per trial).
+
+    ``dataset`` is the dataset's spec or its label.
+    """
+    label = dataset if isinstance(dataset, str) else dataset.label
     if len(trials) == 1:
-        return [dataset.label]
-    return [f"{dataset.label}:{t.name}" for t in trials]
+        return [label]
+    return [f"{label}:{t.name}" for t in trials]
 
 
 def plan_cells(

@@ -8,6 +8,8 @@ the table as one family (docs/runner.md lists the columns and rules).
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -147,20 +149,48 @@ def comparisons_table(
     from ..analysis import correct_pvalues
 
     spec = plan["compare"]
-    ok = cells[cells["status"] == "ok"].set_index("cell")
+    # The time spent in the statistical tests (segpose.analysis and scipy.stats), reported
+    # as ``df.attrs["work_seconds"]``: numerical work, the rest is assembling the table.
+    work = 0.0
+
+    def timed(fn: Callable[..., dict[str, Any]]) -> Callable[..., dict[str, Any]]:
+        def call(*args: Any, **kw: Any) -> dict[str, Any]:
+            nonlocal work
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kw)
+            finally:
+                work += time.perf_counter() - t0
+
+        return call
+
+    f_row, paired_rows, pooled_f = timed(_f_row), timed(_paired_rows), timed(_pooled_f)
+    # rows as dicts: a DataFrame row lookup per pair cost more than the tests themselves
+    used = ["cell", "unit", "dataset", "trial", "cluster", "s_max_hz", "s_min_hz", "n_max", "n_min"]
+    ok_cells = cells[cells["status"] == "ok"]
+    ok = ok_cells[used].set_index("cell").to_dict("index")
+    by_method = {str(m): g for m, g in ok_cells.groupby("method", sort=False)}
+    records_by_method: dict[str, list[dict[str, Any]]] = {
+        m: g[[*used, "pool"]].to_dict("records")  # type: ignore[misc]
+        for m, g in by_method.items()
+    }
+    no_cells = ok_cells.iloc[:0]
     index = _apex_index(apexes)
     rows: list[dict[str, Any]] = []
     for comp in spec["comparisons"]:
         a_m, b_m, tests = comp["a"], comp["b"], comp["tests"]
-        ca = cells[(cells["method"] == a_m) & (cells["status"] == "ok")]
-        for pool, group in ca.groupby("pool", sort=False):
+        ca = by_method.get(a_m, no_cells)
+        pools: dict[str, list[dict[str, Any]]] = {}  # pool -> its cells, in table order
+        for r in records_by_method.get(a_m, []):
+            pools.setdefault(str(r["pool"]), []).append(r)
+        for pool, group in pools.items():
             pooled: dict[str, list[Any]] = {"f_max": [], "f_min": [], "e_max": [], "e_min": []}
             units = 0
-            for _, ra in group.iterrows():
+            for ra in group:
                 cell_b = f"{ra['unit']}/{b_m}"
-                if cell_b not in ok.index:
+                if cell_b not in ok:
                     continue
-                rb: Any = ok.loc[cell_b]
+                rb: Any = ok[cell_b]
                 units += 1
                 kw = dict(
                     level="trial",
@@ -182,7 +212,7 @@ def comparisons_table(
                     pooled[f"f_{kind}"].append((s_a, n_a, s_b, n_b))
                     if "f_dispersion" in tests:
                         rows.append(
-                            _f_row(
+                            f_row(
                                 s_a,
                                 n_a,
                                 s_b,
@@ -198,7 +228,7 @@ def comparisons_table(
                     for t in ("paired_t", "wilcoxon"):
                         if t in tests:
                             rows.append(
-                                _paired_rows(
+                                paired_rows(
                                     t,
                                     e_a,
                                     e_b,
@@ -210,7 +240,7 @@ def comparisons_table(
                             )
             if units < 2 or not pooled["f_max"]:
                 continue
-            first = group.iloc[0]
+            first = group[0]
             kw = dict(
                 level="pooled",
                 cell_a=f"{pool}/{a_m}",
@@ -224,7 +254,7 @@ def comparisons_table(
             for kind in ("max", "min"):
                 if "f_dispersion" in tests:
                     rows.append(
-                        _pooled_f(
+                        pooled_f(
                             pooled[f"f_{kind}"],
                             spec["f_confidence"],
                             test="f_dispersion",
@@ -237,7 +267,7 @@ def comparisons_table(
                 for t in ("paired_t", "wilcoxon"):
                     if t in tests:
                         rows.append(
-                            _paired_rows(
+                            paired_rows(
                                 t,
                                 e_a,
                                 e_b,
@@ -248,7 +278,7 @@ def comparisons_table(
                             )
                         )
         # Units (trial × cluster) as replicates: one value per unit and method, paired by unit.
-        okb = cells[(cells["method"] == b_m) & (cells["status"] == "ok")].set_index("unit")
+        okb = by_method.get(b_m, no_cells).set_index("unit")
         paired_units = ca[ca["unit"].isin(okb.index)]
         for measure in spec.get("unit_measures", []):
             v_a = paired_units[measure].to_numpy(float)
@@ -266,7 +296,7 @@ def comparisons_table(
             for t in ("paired_t", "wilcoxon"):
                 if t in tests:
                     rows.append(
-                        _paired_rows(
+                        paired_rows(
                             t, v_a, v_b, spec["t_confidence"], spec["alpha"], measure=measure, **kw
                         )
                     )
@@ -280,6 +310,7 @@ def comparisons_table(
         df["p_corrected"] = corrected
         df["significant_corrected"] = np.isfinite(corrected) & (corrected < spec["alpha"])
         df["significant"] = df["significant"].astype(bool)
+    df.attrs["work_seconds"] = work
     return df
 
 

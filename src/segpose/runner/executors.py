@@ -82,7 +82,9 @@ def _mp_context() -> multiprocessing.context.BaseContext:
     """
     if "forkserver" in multiprocessing.get_all_start_methods():
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["numpy", "pandas", "segpose.runner.pipeline"])
+        ctx.set_forkserver_preload(
+            ["numpy", "pandas", "segpose.runner.pipeline", "segpose.runner.worker_preload"]
+        )
         return ctx
     return multiprocessing.get_context()
 

@@ -174,8 +174,72 @@ def backbones(apexes: Mapping[str, pd.DataFrame], unit: str, path: Path) -> str:
     _save(fig, path)
     return (
         f"Frequency backbone of {unit}: apex amplitude against instantaneous frequency, true "
-        "(black) and estimated by each method (the paper's Fig. 2a; the slider backbone of "
-        "Fig. 2b needs the slider's own truth, which a Trial does not carry)."
+        "(black) and estimated by each method (the paper's Fig. 2a with the estimates; the "
+        "truth signals' backbones, Fig. 2a+b, are drawn per trial)."
+    )
+
+
+def natural_frequency_key(signal: str) -> str:
+    """The metadata entry holding a signal's natural frequency (drawn as a dashed line).
+
+    ``f_<prefix>_hz`` with ``prefix`` the signal's name up to its first underscore
+    (``slider_mm`` → ``f_slider_hz``); for the truth angle, ``f_pendulum_hz``.
+    """
+    from .signals import ANGLE_SIGNAL
+
+    if signal == ANGLE_SIGNAL:
+        return "f_pendulum_hz"
+    return f"f_{signal.split('_', 1)[0]}_hz"
+
+
+def signal_backbones(
+    apexes: Mapping[str, pd.DataFrame],
+    metadata: Mapping[str, object],
+    trial: str,
+    path: Path,
+) -> str:
+    """Frequency backbones of a trial's truth signals side by side (Figs. 2a and 2b).
+
+    Parameters
+    ----------
+    apexes : mapping
+        Signal name → its apex table (columns kind, theta_deg, f_hz), the truth angle
+        (``angle_deg``) first.
+    metadata : mapping
+        The trial's metadata; ``f_<prefix>_hz`` entries (see
+        :func:`natural_frequency_key`) are drawn as dashed lines.
+    trial : str
+        The trial's id, for the caption.
+    path : Path
+        Where to save the PNG.
+    """
+    from .signals import ANGLE_SIGNAL
+
+    names = list(apexes)
+    fig, axes = plt.subplots(1, len(names), figsize=(5.2 * len(names), 3.8), squeeze=False)
+    parts = []
+    for i, (ax, name) in enumerate(zip(axes[0], names)):
+        a = apexes[name]
+        letter = "abcdefghijklmnopqrstuvwxyz"[i % 26]
+        for kind, mk, label in (("max", "^", "maxima"), ("min", "v", "minima")):
+            sel = a[a["kind"] == kind]
+            ax.plot(sel["f_hz"], sel["theta_deg"].abs(), mk, mfc="none", label=label)
+        f_nat = metadata.get(natural_frequency_key(name))
+        if isinstance(f_nat, int | float) and np.isfinite(f_nat):
+            ax.axvline(float(f_nat), color="k", ls="--", lw=0.8, label=f"natural {f_nat:.3g} Hz")
+        unit = "deg" if name == ANGLE_SIGNAL else name.rsplit("_", 1)[-1]
+        what = "truth angle θ" if name == ANGLE_SIGNAL else name
+        ax.set_title(f"({letter}) {what}", fontsize=9)
+        ax.set_xlabel("instantaneous frequency, eq. 8 (Hz)")
+        ax.set_ylabel(f"|amplitude| at the apex ({unit})")
+        ax.legend(fontsize=7)
+        parts.append(f"({letter}) {what}")
+    _save(fig, path)
+    return (
+        f"Frequency backbones of the truth signals of {trial}: {', '.join(parts)}; each apex's "
+        "amplitude (spline-refined) against its eq. 8 instantaneous frequency, maxima ▲ and "
+        "minima ▼, dashed: the natural frequency from the trial's metadata (the paper's "
+        "Figs. 2a, pendulum, and 2b, slider mass)."
     )
 
 

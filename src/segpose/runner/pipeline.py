@@ -32,6 +32,7 @@ import os
 import sys
 import time
 import traceback
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -68,18 +69,26 @@ POSE_MEASURES = (
 _LOADED: set[tuple[int, str]] = set()
 
 
+_CONTROLLER: tuple[int, Any] | None = None
+
+
 def single_threaded() -> contextlib.AbstractContextManager[Any]:
     """BLAS/OpenMP limited to one thread (threadpoolctl), on every executor alike.
 
     N workers then use N cores instead of oversubscribing them, and every executor runs
     the linear algebra with the same thread count, one condition of bit-identical
-    results. A no-op when threadpoolctl is not installed.
+    results. A no-op when threadpoolctl is not installed. The library discovery (about
+    2 ms, once per group before) is cached per process and redone only after new
+    modules were imported (they may have loaded another native library).
     """
+    global _CONTROLLER
     try:
-        from threadpoolctl import threadpool_limits
+        from threadpoolctl import ThreadpoolController
     except ImportError:  # pragma: no cover - optional
         return contextlib.nullcontext()
-    return threadpool_limits(limits=1)
+    if _CONTROLLER is None or _CONTROLLER[0] != len(sys.modules):
+        _CONTROLLER = (len(sys.modules), ThreadpoolController())
+    return _CONTROLLER[1].limit(limits=1)  # type: ignore[no-any-return]
 
 
 def load_plugin_module(spec: str) -> Any:
@@ -167,7 +176,8 @@ class CellOutcome:
     prefilter_seconds: float = 0.0
     summary: dict[str, float] = field(default_factory=dict)
     apexes: pd.DataFrame | None = None
-    series: pd.DataFrame | None = None
+    # column name -> (T,) array; a plain dict (a DataFrame cost ~4 ms per 30 s cell to build)
+    series: Mapping[str, np.ndarray] | None = None
     detail: str = ""  # traceback of a failure, for the log
 
 
@@ -177,6 +187,49 @@ def load_trials(plugin: str, params: dict[str, Any], settings: Settings) -> list
     ds = get_registry().create("dataset", plugin, **params)
     with single_threaded():
         return list(ds.trials())  # type: ignore[attr-defined]
+
+
+@dataclass(frozen=True)
+class LoadTask:
+    """One dataset spec to generate, and how to analyse its trials' truth signals.
+
+    ``label`` and ``key_base`` name and key its trials (:mod:`segpose.runner.signals`);
+    trials whose key is in ``skip`` (already stored) are not analysed again.
+    """
+
+    plugin: str
+    params: dict[str, Any]
+    settings: Settings
+    label: str
+    key_base: str
+    skip: frozenset[str] = frozenset()
+
+
+@dataclass
+class LoadResult:
+    """The trials of one dataset spec and the new records of their truth signals."""
+
+    trials: list[Trial]
+    records: list[dict[str, Any]]
+    seconds: float = 0.0  # generation and signal analysis (numerical work)
+
+
+def load_and_analyse(task: LoadTask) -> LoadResult:
+    """Generate the trials of ``task`` and analyse every truth signal of each, once."""
+    from .cells import trial_ids
+    from .signals import analyse_trial, trial_key
+
+    t0 = time.perf_counter()
+    trials = load_trials(task.plugin, task.params, task.settings)
+    records = []
+    with single_threaded():
+        for trial, tid in zip(trials, trial_ids(task.label, trials)):
+            key = trial_key(task.key_base, tid)
+            if key in task.skip:
+                continue
+            rec = analyse_trial(trial, task.settings.periods)
+            records.append({"key": key, "trial_id": tid, "dataset": task.label, **rec})
+    return LoadResult(trials, records, time.perf_counter() - t0)
 
 
 def _reference_frame(valid: np.ndarray, requested: int | None, source: str | None) -> int:
@@ -213,8 +266,19 @@ def _scalar(v: Any) -> float:
         return float("nan")
 
 
-def compute_cell(trial: Trial, prefiltered: Trial, job: CellJob, settings: Settings) -> CellOutcome:
+def compute_cell(
+    trial: Trial,
+    prefiltered: Trial,
+    job: CellJob,
+    settings: Settings,
+    cache: dict[Any, Any] | None = None,
+) -> CellOutcome:
     """Estimate one cluster's pose and score it against the trial's truth.
+
+    ``cache`` (one dict per group) keeps what does not depend on the estimate (the
+    true poses' quaternion columns) across the group's cells. The outcome's
+    ``seconds`` is the numerical work: the estimator and the analysis
+    (:mod:`segpose.analysis`, :mod:`segpose.kinematics`), not the bookkeeping.
 
     Raises whatever the plugins or the analysis raise (the caller records it).
     """
@@ -222,24 +286,29 @@ def compute_cell(trial: Trial, prefiltered: Trial, job: CellJob, settings: Setti
     from ..kinematics import bone_pose
     from .joints import BONE_Q, TRUE_Q, quaternion_columns
 
+    cache = {} if cache is None else cache
     cell = job.cell
     estimator = get_registry().create("estimator", job.estimator, **job.estimator_params)
     markers = prefiltered.cluster(cell.cluster)
+    t0 = time.perf_counter()
     pose = estimator.estimate(markers)  # type: ignore[attr-defined]
-    if not pose.valid.any():
+    numerical = time.perf_counter() - t0
+    valid = pose.valid  # a property that scans every rotation: read once
+    if not valid.any():
         raise DataError("no usable frame: the estimator returned no pose", source=markers.source)
     time_s = markers.time
     summary: dict[str, float] = dict.fromkeys(ANGLE_MEASURES + POSE_MEASURES, float("nan"))
     summary["n_frames"] = float(pose.n_frames)
-    summary["n_valid_frames"] = float(pose.valid.sum())
-    series = pd.DataFrame({"time_s": time_s})
+    summary["n_valid_frames"] = float(valid.sum())
+    series: dict[str, np.ndarray] = {"time_s": time_s}
     apexes = None
     truth = trial.truth
     has_angle = truth.angle_deg is not None and truth.angle_axis is not None
     true_pose = truth.poses.get(cell.cluster)
+    t0 = time.perf_counter()
     # One reference frame for the angle and the bone calibration: the requested one, or the
     # first frame where the pose and every truth of this cell are defined.
-    usable = pose.valid.copy()
+    usable = valid.copy()
     if has_angle:
         usable &= np.isfinite(np.asarray(truth.angle_deg))
     if true_pose is not None:
@@ -255,6 +324,7 @@ def compute_cell(trial: Trial, prefiltered: Trial, job: CellJob, settings: Setti
         apexes = cmp.apexes.reset_index(drop=True)
         series["true_deg"] = truth.angle_deg
         series["est_deg"] = est_deg
+    bone = None
     if true_pose is not None:
         bone = bone_pose(pose, true_pose, reference_frame=ref)
         errs = pose_errors(true_pose, bone)
@@ -268,12 +338,16 @@ def compute_cell(trial: Trial, prefiltered: Trial, job: CellJob, settings: Setti
             summary["position_max_mm"] = float(np.nanmax(p))
         series["orientation_err_deg"] = o
         series["position_err_mm"] = p
-        # the bone rotations themselves, for joint angles between clusters (see joints.py)
-        for name, col in quaternion_columns(bone.rotations, BONE_Q).items():
-            series[name] = col
-        for name, col in quaternion_columns(true_pose.rotations, TRUE_Q).items():
-            series[name] = col
-    return CellOutcome(cell, "ok", summary=summary, apexes=apexes, series=series)
+    numerical += time.perf_counter() - t0
+    if true_pose is not None and bone is not None:
+        # the bone rotations themselves, for joint angles between clusters (see joints.py);
+        # the truth's are the same for every cell of the group: converted once
+        series.update(quaternion_columns(bone.rotations, BONE_Q))
+        qkey = ("true_q", id(true_pose))
+        if qkey not in cache:
+            cache[qkey] = (true_pose, quaternion_columns(true_pose.rotations, TRUE_Q))
+        series.update(cache[qkey][1])
+    return CellOutcome(cell, "ok", seconds=numerical, summary=summary, apexes=apexes, series=series)
 
 
 def _failed(cell: Cell, exc: BaseException, seconds: float = 0.0, where: str = "") -> CellOutcome:
@@ -306,14 +380,14 @@ def _run_group(task: GroupTask) -> list[CellOutcome]:
         return [_failed(j.cell, exc, 0.0, f"prefilter {j.cell.prefilter}") for j in task.jobs]
     pf_seconds = time.perf_counter() - t0
     out: list[CellOutcome] = []
+    cache: dict[Any, Any] = {}
     for job in task.jobs:
         t1 = time.perf_counter()
         try:
             np.random.seed(job.cell.seed)  # noqa: NPY002
-            res = compute_cell(task.trial, prefiltered, job, task.settings)
+            res = compute_cell(task.trial, prefiltered, job, task.settings, cache)
         except Exception as exc:
-            res = _failed(job.cell, exc)
-        res.seconds = time.perf_counter() - t1
+            res = _failed(job.cell, exc, time.perf_counter() - t1)
         res.prefilter_seconds = pf_seconds
         out.append(res)
     return out

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .signals import signal_figures
 from .store import CellStore
 from .tables import build_tables, load_plan
 
@@ -349,6 +350,7 @@ def build_report(out: str | Path) -> Path:
         md += ["## Failed cells", "", to_markdown(failed.head(MAX_ROWS_MD)), ""]
     captions: dict[str, str] = {}
     md += ["## Figures", ""]
+    md += signal_figures(plan, out, cells, figs, captions)
     for unit in _units_for_figures(cells, cfg):
         rows = cells[(cells["unit"] == unit) & (cells["status"] == "ok")]
         series: dict[str, pd.DataFrame] = {}

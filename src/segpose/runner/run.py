@@ -16,10 +16,21 @@ from typing import Any
 from .. import __version__
 from ..data import Trial
 from ..registry import get_registry
-from .cells import Cell, plan_cells
+from .cells import Cell, plan_cells, spec_fingerprint, trial_ids
 from .executors import Executor, make_executor
 from .experiment import Experiment, PluginSpec, _label
-from .pipeline import CellJob, CellOutcome, GroupTask, Settings, group_seed, load_trials, run_group
+from .pipeline import (
+    CellJob,
+    CellOutcome,
+    GroupTask,
+    LoadResult,
+    LoadTask,
+    Settings,
+    group_seed,
+    load_and_analyse,
+    run_group,
+)
+from .signals import TrialStore, trial_key, trial_key_base
 from .store import CellStore, atomic_write_text
 
 PLAN_FILE = "plan.json"
@@ -46,10 +57,6 @@ class RunResult:
         return not self.failed
 
 
-def _load_task(args: tuple[str, dict[str, Any], Settings]) -> list[Trial]:
-    return load_trials(*args)
-
-
 def _pool_label(spec: PluginSpec) -> str:
     """The dataset's label without its seed: trials that differ only by seed are pooled."""
     if "seed" not in spec.params:
@@ -69,8 +76,13 @@ def _spec_record(spec: PluginSpec, pool: bool = False) -> dict[str, Any]:
     return rec
 
 
-def write_plan(out: Path, experiment: Experiment, cells: Sequence[Cell]) -> None:
-    """Write ``plan.json``: the cells in order, the specs and the compare/report settings.
+def write_plan(
+    out: Path,
+    experiment: Experiment,
+    cells: Sequence[Cell],
+    trials: Sequence[dict[str, Any]] = (),
+) -> None:
+    """Write ``plan.json``: the cells and trials in order, the specs, the compare/report settings.
 
     ``segpose report`` rebuilds everything from it and the store, without the
     experiment's data files or plugins.
@@ -87,6 +99,7 @@ def write_plan(out: Path, experiment: Experiment, cells: Sequence[Cell]) -> None
         "report": experiment.report,
         "joints": list(experiment.joints),
         "cells": [asdict(c) for c in cells],
+        "trials": list(trials),
     }
     atomic_write_text(out / PLAN_FILE, json.dumps(plan, indent=1, default=str))
 
@@ -169,15 +182,44 @@ def run_experiment(
         loaded: list[list[Trial] | BaseException] = [ValueError("not loaded")] * len(
             experiment.datasets
         )
-        load_args = [(d.plugin, d.resolved, settings) for d in experiment.datasets]
+        trial_store = TrialStore(out)
+        stored_trials = frozenset() if force else trial_store.keys()
+        bases = [
+            trial_key_base(spec_fingerprint(d), experiment.periods) for d in experiment.datasets
+        ]
+        load_tasks = [
+            LoadTask(d.plugin, d.resolved, settings, d.label, base, stored_trials)
+            for d, base in zip(experiment.datasets, bases)
+        ]
+        records: list[dict[str, Any]] = []
+        load_work = 0.0
         t_load = time.perf_counter()
-        for i, got in exe.map_unordered(_load_task, load_args):
-            loaded[i] = got
+        for i, got in exe.map_unordered(load_and_analyse, load_tasks):
+            if isinstance(got, LoadResult):
+                loaded[i] = got.trials
+                records += got.records
+                load_work += got.seconds
+            else:
+                loaded[i] = got
         load_seconds = time.perf_counter() - t_load
         cells, groups = plan_cells(experiment, loaded)
         result.cells = cells
-        write_plan(out, experiment, cells)
+        planned_trials = [
+            {
+                "trial_id": tid,
+                "dataset_index": di,
+                "dataset": ds.label,
+                "trial": trial.name,
+                "key": trial_key(bases[di], tid),
+            }
+            for di, (ds, got) in enumerate(zip(experiment.datasets, loaded))
+            if not isinstance(got, BaseException)
+            for trial, tid in zip(got, trial_ids(ds, got))
+        ]
+        write_plan(out, experiment, cells, planned_trials)
         atomic_write_text(out / "experiment.toml", experiment.text)
+        for rec in records:  # the truth signals' analyses, one record per trial
+            trial_store.write(rec)
         todo = {c.key for c in cells if force or not store.finished(c)}
         result.skipped = len(cells) - len(todo)
         done = result.skipped
@@ -226,7 +268,9 @@ def run_experiment(
                 record(o)
         executor_info = exe.describe()
     result.seconds = time.perf_counter() - t0
-    build_tables(out)
+    t_tables = time.perf_counter()
+    _, _, comparisons = build_tables(out, store)
+    tables_seconds = time.perf_counter() - t_tables
     manifest = {
         "experiment": {
             "name": experiment.name,
@@ -245,6 +289,9 @@ def run_experiment(
             "finished": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
             "wall_seconds": result.seconds,
             "load_seconds": load_seconds,
+            "load_work_seconds": load_work,
+            "tables_seconds": tables_seconds,
+            "comparison_work_seconds": float(comparisons.attrs.get("work_seconds", 0.0)),
             "cells": len(result.cells),
             "computed": result.computed,
             "skipped": result.skipped,

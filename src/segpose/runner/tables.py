@@ -1,4 +1,4 @@
-"""The result tables of an output directory: cells, apexes and comparisons.
+"""The result tables of an output directory: cells, apexes, comparisons (trials, signals).
 
 Built from ``plan.json`` and the cell store only (never from the data), in the
 plan's order, so that they are identical whichever executor (and however many
@@ -78,10 +78,12 @@ def _param_columns(records: Sequence[dict[str, Any]], prefix: str) -> dict[str, 
     return cols
 
 
-def cells_table(out: str | Path, plan: dict[str, Any] | None = None) -> pd.DataFrame:
+def cells_table(
+    out: str | Path, plan: dict[str, Any] | None = None, store: CellStore | None = None
+) -> pd.DataFrame:
     """One row per planned cell (status ``missing`` if not stored), columns as documented."""
     plan = plan or load_plan(out)
-    store = CellStore(out)
+    store = store or CellStore(out)
     rows = []
     spec_cols = {k: _param_columns(plan[k + "s"], k) for k in ("dataset", "prefilter", "estimator")}
     for c in plan["cells"]:
@@ -124,10 +126,12 @@ def cells_table(out: str | Path, plan: dict[str, Any] | None = None) -> pd.DataF
     return df[list(CELL_COLUMNS) + extra]
 
 
-def apexes_table(out: str | Path, plan: dict[str, Any] | None = None) -> pd.DataFrame:
+def apexes_table(
+    out: str | Path, plan: dict[str, Any] | None = None, store: CellStore | None = None
+) -> pd.DataFrame:
     """One row per true apex per stored cell: ``cell`` then the apex columns."""
     plan = plan or load_plan(out)
-    store = CellStore(out)
+    store = store or CellStore(out)
     cols: dict[str, list[Any]] = {c: [] for c in ("cell", *APEX_COLUMNS)}
     for c in plan["cells"]:
         rec = store.read(c["key"])
@@ -154,12 +158,18 @@ def write_table(df: pd.DataFrame, out: Path, name: str) -> None:
     df.to_csv(out / f"{name}.csv", index=False)
 
 
-def build_tables(out: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
-    """Rebuild and write ``cells``, ``apexes`` and ``comparisons`` from the store."""
+def build_tables(
+    out: str | Path, store: CellStore | None = None
+) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """Rebuild and write ``cells``, ``apexes`` and ``comparisons`` from the store.
+
+    ``store``: the run's own store (it keeps the records it wrote in memory).
+    """
     out = Path(out)
     plan = load_plan(out)
-    cells = cells_table(out, plan)
-    apexes = apexes_table(out, plan)
+    store = store or CellStore(out)
+    cells = cells_table(out, plan, store)
+    apexes = apexes_table(out, plan, store)
     comparisons = comparisons_table(cells, apexes, plan)
     write_table(cells, out, "cells")
     write_table(apexes, out, "apexes")
@@ -167,5 +177,11 @@ def build_tables(out: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFr
     if plan.get("joints"):
         from .joints import joints_table
 
-        write_table(joints_table(cells, plan, CellStore(out)), out, "joints")
+        write_table(joints_table(cells, plan, store), out, "joints")
+    if plan.get("trials"):
+        from .signals import trials_tables
+
+        trials, signals = trials_tables(out, plan["trials"])
+        write_table(trials, out, "trials")
+        write_table(signals, out, "signals")
     return cells, apexes, comparisons
