@@ -4,7 +4,7 @@ Andriacchi T. P., Alexander E. J., Toney M. K., Dyrby C., Sum J. (1998) "A point
 cluster method for in vivo motion analysis: applied to a study of knee
 kinematics", J. Biomech. Eng. 120:743–749; Senesh M., Wolf A. (2009) "Motion
 estimation using point cluster method and Kalman filter", J. Biomech. Eng.
-131:071001, section 2.1 (eqs. 1–4) and the appendix (eqs. A1–A4).
+doi:10.1115/1.3116153, section 2.1 (eqs. 1–4) and the appendix (eqs. A1–A4).
 """
 
 from __future__ import annotations
