@@ -236,7 +236,7 @@ class PoseSeries:
     units: str = "mm"
     reference: NDArray[np.float64] | None = None
     reference_centroid: NDArray[np.float64] | None = None
-    names: tuple[str, ...] = ()
+    names: Sequence[str] = ()
     diagnostics: Mapping[str, Any] = field(default_factory=dict)
     start_s: float = 0.0
 

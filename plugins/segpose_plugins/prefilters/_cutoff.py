@@ -73,7 +73,7 @@ def pooled_spectrum(markers: MarkerTrajectories) -> tuple[NDArray[np.float64], N
         freqs, p = scipy.signal.welch(x, fs=markers.rate, nperseg=nperseg, detrend="linear", axis=0)
         total += (b - a) * p.sum(axis=1)
         weight += b - a
-    return freqs, total / weight
+    return np.asarray(freqs, dtype=np.float64), total / weight
 
 
 def harmonic_cutoff(markers: MarkerTrajectories) -> float:

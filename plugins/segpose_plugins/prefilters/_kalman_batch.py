@@ -315,7 +315,10 @@ def schedule(order: int, lam: float, p0: float, measured: NDArray[np.bool_]) -> 
             gap = (changes[k] if k < len(changes) else L) - j
             tr, n = _cached_transient(order, lam, None, gap)
         else:
-            tr, n = _cached_transient(order, lam, p0, 0) if j == 0 else (None, 0)
+            if j == 0:
+                tr, n = _cached_transient(order, lam, p0, 0)
+            else:
+                tr, n = None, 0
         if tr is not None:
             seen = measured[j : j + n]
             differ = seen != tr.measured[: len(seen)]

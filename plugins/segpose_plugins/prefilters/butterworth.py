@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeGuard
 
 import numpy as np
 import scipy.signal
@@ -20,7 +20,7 @@ MAX_ORDER = 10
 SHORT_SEGMENT_CHOICES = ("raw", "nan")
 
 
-def _is_number(v: Any) -> bool:
+def _is_number(v: Any) -> TypeGuard[float]:
     return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
 
 

@@ -41,7 +41,7 @@ class MedianPrefilter(Prefilter):
         width = max(1, round(self.window_s * markers.rate) // 2 * 2 + 1)
         x = markers.positions
         out = np.full(x.shape, np.nan)
-        ok = np.isfinite(x).all(axis=2)
+        ok = np.asarray(np.isfinite(x).all(axis=2))
         for i in range(x.shape[1]):
             edges = np.flatnonzero(np.diff(np.r_[0, ok[:, i].astype(int), 0]))
             for start, stop in zip(edges[::2], edges[1::2]):
