@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from segpose import MarkerTrajectories
+from segpose import MarkerTrajectories, PoseSeries
 from segpose.data import UNITS_IN_MM, unit_scale
 from segpose.errors import DataError, ParameterError
 from segpose.geometry import COLLINEAR_TOL, fit_rigid
@@ -35,6 +35,39 @@ REFERENCE_METHODS = ("first", "frame", "mean", "static")
 #: Generalised Procrustes stops when the mean shape moves less than this × its size.
 GPA_TOL = 1e-12
 GPA_MAX_ITER = 50
+
+
+def validate_reference_of(estimator: Any) -> None:
+    """Check the reference parameters shared by svd, pct and solidification on ``estimator``."""
+    validate_reference_params(
+        estimator.name,
+        estimator.reference,
+        estimator.reference_frame,
+        estimator.static_positions,
+        estimator.static_units,
+    )
+
+
+def cluster_pose(
+    markers: MarkerTrajectories,
+    rotations: NDArray[np.float64],
+    translations: NDArray[np.float64],
+    reference: NDArray[np.float64],
+    centroid: NDArray[np.float64],
+    diagnostics: Mapping[str, Any],
+) -> PoseSeries:
+    """The PoseSeries of a cluster's motion since ``reference`` (rate, units, names of ``markers``)."""
+    return PoseSeries(
+        rotations,
+        translations,
+        markers.rate,
+        markers.units,
+        reference=reference,
+        reference_centroid=centroid,
+        names=markers.names,
+        diagnostics=diagnostics,
+        start_s=markers.start_s,
+    )
 
 
 def validate_reference_params(

@@ -30,7 +30,7 @@ from ._pct_objective import (
     moment_features,
     rest_moment_features,
 )
-from ._reference import reference_configuration, validate_reference_params, visibility
+from ._reference import cluster_pose, reference_configuration, validate_reference_of, visibility
 
 TRACKING = ("previous", "rigid_fit")
 #: Frames solved together (bounds the memory of the (frames, 20, n) moment features).
@@ -150,13 +150,7 @@ class PCTEstimator(PoseEstimator):
 
     def validate(self) -> None:
         """Check every parameter."""
-        validate_reference_params(
-            self.name,
-            self.reference,
-            self.reference_frame,
-            self.static_positions,
-            self.static_units,
-        )
+        validate_reference_of(self)
         a = self.alpha_max
         if isinstance(a, bool) or not isinstance(a, int | float) or not np.isfinite(a) or a <= 0:
             raise ParameterError(self.name, "alpha_max", f"must be a finite number > 0, got {a!r}")
@@ -306,17 +300,7 @@ class PCTEstimator(PoseEstimator):
             "n_reorders": int(flags["axes_reordered"].sum()),
             "n_undefined": int(T - len(pos)),
         }
-        return PoseSeries(
-            R,
-            D,
-            markers.rate,
-            markers.units,
-            reference=p,
-            reference_centroid=centroid,
-            names=markers.names,
-            diagnostics=diagnostics,
-            start_s=markers.start_s,
-        )
+        return cluster_pose(markers, R, D, p, centroid, diagnostics)
 
 
 @segpose.hookimpl

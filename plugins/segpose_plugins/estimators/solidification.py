@@ -21,7 +21,7 @@ from segpose.data import unit_scale
 from segpose.errors import DataError, ParameterError
 from segpose.geometry import fit_rigid
 
-from ._reference import mean_shape, reference_configuration, validate_reference_params
+from ._reference import cluster_pose, mean_shape, reference_configuration, validate_reference_of
 
 #: Triangles whose shape quality is below this are treated as collinear.
 COLLINEAR_QUALITY = 1e-6
@@ -126,13 +126,7 @@ class SolidificationEstimator(PoseEstimator):
 
     def validate(self) -> None:
         """Check every parameter."""
-        validate_reference_params(
-            self.name,
-            self.reference,
-            self.reference_frame,
-            self.static_positions,
-            self.static_units,
-        )
+        validate_reference_of(self)
         q = self.min_quality
         if isinstance(q, bool) or not isinstance(q, int | float) or not 0 <= q <= 1:
             raise ParameterError(self.name, "min_quality", f"must be a number in [0, 1], got {q!r}")
@@ -210,17 +204,7 @@ class SolidificationEstimator(PoseEstimator):
             "n_fallback": int((chosen > 0).sum()),
             "n_undefined": int((~valid).sum()),
         }
-        return PoseSeries(
-            R,
-            D,
-            markers.rate,
-            markers.units,
-            reference=p,
-            reference_centroid=centroid,
-            names=markers.names,
-            diagnostics=diagnostics,
-            start_s=markers.start_s,
-        )
+        return cluster_pose(markers, R, D, p, centroid, diagnostics)
 
 
 @segpose.hookimpl

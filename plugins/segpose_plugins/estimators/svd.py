@@ -20,7 +20,7 @@ from segpose.data import unit_scale
 from segpose.errors import DataError, ParameterError
 from segpose.geometry import fit_rigid
 
-from ._reference import reference_configuration, validate_reference_params, visibility
+from ._reference import cluster_pose, reference_configuration, validate_reference_of, visibility
 
 
 def marker_weights(
@@ -101,13 +101,7 @@ class SVDEstimator(PoseEstimator):
 
     def validate(self) -> None:
         """Check the reference choice and the weights."""
-        validate_reference_params(
-            self.name,
-            self.reference,
-            self.reference_frame,
-            self.static_positions,
-            self.static_units,
-        )
+        validate_reference_of(self)
         validate_weights(self.name, self.weights)
 
     def reference_of(self, markers: MarkerTrajectories) -> NDArray[np.float64]:
@@ -142,17 +136,7 @@ class SVDEstimator(PoseEstimator):
             "n_markers": used.sum(axis=1),
             "n_undefined": int((~valid).sum()),
         }
-        return PoseSeries(
-            R,
-            d,
-            markers.rate,
-            markers.units,
-            reference=p,
-            reference_centroid=centroid,
-            names=markers.names,
-            diagnostics=diagnostics,
-            start_s=markers.start_s,
-        )
+        return cluster_pose(markers, R, d, p, centroid, diagnostics)
 
 
 @segpose.hookimpl
