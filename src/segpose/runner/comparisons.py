@@ -165,6 +165,17 @@ def comparisons_table(
         return call
 
     f_row, paired_rows, pooled_f = timed(_f_row), timed(_paired_rows), timed(_pooled_f)
+
+    def paired_tests(
+        tests: Any, v_a: np.ndarray, v_b: np.ndarray, measure: str, kw: dict[str, Any]
+    ) -> list[dict[str, Any]]:
+        """One row per requested paired test (paired t, Wilcoxon) of ``v_a`` against ``v_b``."""
+        return [
+            paired_rows(t, v_a, v_b, spec["t_confidence"], spec["alpha"], measure=measure, **kw)
+            for t in ("paired_t", "wilcoxon")
+            if t in tests
+        ]
+
     # rows as dicts: a DataFrame row lookup per pair cost more than the tests themselves
     used = ["cell", "unit", "dataset", "trial", "cluster", "s_max_hz", "s_min_hz", "n_max", "n_min"]
     ok_cells = cells[cells["status"] == "ok"]
@@ -225,19 +236,7 @@ def comparisons_table(
                         )
                     e_a, e_b = _pairs(index, ra["cell"], cell_b, kind)
                     pooled[f"e_{kind}"].append((e_a, e_b))
-                    for t in ("paired_t", "wilcoxon"):
-                        if t in tests:
-                            rows.append(
-                                paired_rows(
-                                    t,
-                                    e_a,
-                                    e_b,
-                                    spec["t_confidence"],
-                                    spec["alpha"],
-                                    measure=f"e_pct_{kind}",
-                                    **kw,
-                                )
-                            )
+                    rows.extend(paired_tests(tests, e_a, e_b, f"e_pct_{kind}", kw))
             if units < 2 or not pooled["f_max"]:
                 continue
             first = group[0]
@@ -264,19 +263,7 @@ def comparisons_table(
                     )
                 e_a = np.concatenate([p[0] for p in pooled[f"e_{kind}"]])
                 e_b = np.concatenate([p[1] for p in pooled[f"e_{kind}"]])
-                for t in ("paired_t", "wilcoxon"):
-                    if t in tests:
-                        rows.append(
-                            paired_rows(
-                                t,
-                                e_a,
-                                e_b,
-                                spec["t_confidence"],
-                                spec["alpha"],
-                                measure=f"e_pct_{kind}",
-                                **kw,
-                            )
-                        )
+                rows.extend(paired_tests(tests, e_a, e_b, f"e_pct_{kind}", kw))
         # Units (trial × cluster) as replicates: one value per unit and method, paired by unit.
         okb = by_method.get(b_m, no_cells).set_index("unit")
         paired_units = ca[ca["unit"].isin(okb.index)]
@@ -293,13 +280,7 @@ def comparisons_table(
                 trial=f"{int((np.isfinite(v_a) & np.isfinite(v_b)).sum())} units",
                 cluster="*",
             )
-            for t in ("paired_t", "wilcoxon"):
-                if t in tests:
-                    rows.append(
-                        paired_rows(
-                            t, v_a, v_b, spec["t_confidence"], spec["alpha"], measure=measure, **kw
-                        )
-                    )
+            rows.extend(paired_tests(tests, v_a, v_b, measure, kw))
     df = pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS))
     if not df.empty:
         p = df["p"].to_numpy(float)
