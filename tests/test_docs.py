@@ -16,12 +16,32 @@ from segpose import hookspecs
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _public_objects():
-    for mod_info in pkgutil.walk_packages(segpose.__path__, "segpose."):
+# The numpydoc checks a public docstring must pass. Left out, as numpy's and
+# pandas' own validation leaves them out: See Also (SA01), Examples (EX01) and
+# the extended summary (ES01), which help readers but are not the contract.
+NUMPYDOC_SKIPPED = {"SA01", "EX01", "ES01"}
+
+
+def _public_modules():
+    import segpose_median
+    import segpose_plugins
+
+    yield from _walk(segpose)
+    yield from _walk(segpose_plugins)
+    yield segpose_median.__name__, segpose_median
+
+
+def _walk(package):
+    yield package.__name__, package
+    for mod_info in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
         if any(part.startswith("_") for part in mod_info.name.split(".")):
             continue
-        mod = importlib.import_module(mod_info.name)
-        yield mod_info.name, mod
+        yield mod_info.name, importlib.import_module(mod_info.name)
+
+
+def _public_objects():
+    for mod_name, mod in _public_modules():
+        yield mod_name, mod
         for name, obj in vars(mod).items():
             if name.startswith("_") or getattr(obj, "__module__", None) != mod.__name__:
                 continue
@@ -36,6 +56,33 @@ def _public_objects():
 def test_every_public_module_class_and_function_has_a_docstring() -> None:
     missing = [name for name, obj in _public_objects() if not (inspect.getdoc(obj) or "").strip()]
     assert not missing, f"undocumented public objects: {missing}"
+
+
+def test_every_public_docstring_passes_numpydoc_validation() -> None:
+    """numpydoc's own validator (the one numpy and pandas run), not a presence check."""
+    nv = pytest.importorskip("numpydoc.validate")
+
+    class Validator(nv.Validator):
+        def __init__(self, obj_name: str) -> None:
+            super().__init__(nv.get_doc_object(nv.Validator._load_obj(obj_name)))
+
+        # numpydoc looks for a `def`/`class` line to honour inline ignores and
+        # raises StopIteration on a module that defines neither (a package
+        # __init__ that only re-exports).
+        @property
+        def source_file_def_line(self):
+            try:
+                return super().source_file_def_line
+            except StopIteration:
+                return None
+
+    failures = []
+    for name, _ in _public_objects():
+        errors = nv.validate(name, validator_cls=Validator)["errors"]
+        failures += [
+            f"{name}: {code} {msg}" for code, msg in errors if code not in NUMPYDOC_SKIPPED
+        ]
+    assert not failures, f"{len(failures)} numpydoc errors:\n" + "\n".join(failures)
 
 
 def test_every_hook_is_documented_with_its_parameters() -> None:

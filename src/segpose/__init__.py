@@ -1,4 +1,4 @@
-"""segpose: compare ways of estimating a bone's pose from skin-marker motion capture.
+"""Segpose: compare ways of estimating a bone's pose from skin-marker motion capture.
 
 The public API::
 
@@ -31,21 +31,93 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 
 
 def prefilter(name: str, **params: Any) -> Prefilter:
-    """A configured, validated prefilter from the registry (e.g. ``prefilter("butterworth", cutoff_hz=6)``)."""
+    """Return a configured, validated prefilter from the registry.
+
+    Parameters
+    ----------
+    name : str
+        Registry name of the prefilter plugin, as in ``prefilter("butterworth", cutoff_hz=6)``;
+        ``segpose plugins`` lists the installed ones.
+    **params
+        The plugin's constructor parameters, by keyword; those left out take
+        the plugin's defaults.
+
+    Returns
+    -------
+    Prefilter
+        A new instance whose :meth:`~segpose.base.Component.validate` has passed.
+
+    Raises
+    ------
+    ~segpose.errors.UnknownPluginError
+        If no prefilter plugin named ``name`` is installed.
+    ~segpose.errors.PluginError
+        If two installed plugins share the name ``name``.
+    ~segpose.errors.ParameterError
+        If a parameter is unknown to the plugin or has an invalid value.
+    """
     obj = get_registry().create("prefilter", name, **params)
     assert isinstance(obj, Prefilter)
     return obj
 
 
 def estimator(name: str, **params: Any) -> PoseEstimator:
-    """A configured, validated pose estimator from the registry (e.g. ``estimator("svd")``)."""
+    """Return a configured, validated pose estimator from the registry.
+
+    Parameters
+    ----------
+    name : str
+        Registry name of the estimator plugin, as in ``estimator("svd")``;
+        ``segpose plugins`` lists the installed ones.
+    **params
+        The plugin's constructor parameters, by keyword; those left out take
+        the plugin's defaults.
+
+    Returns
+    -------
+    PoseEstimator
+        A new instance whose :meth:`~segpose.base.Component.validate` has passed.
+
+    Raises
+    ------
+    ~segpose.errors.UnknownPluginError
+        If no estimator plugin named ``name`` is installed.
+    ~segpose.errors.PluginError
+        If two installed plugins share the name ``name``.
+    ~segpose.errors.ParameterError
+        If a parameter is unknown to the plugin or has an invalid value.
+    """
     obj = get_registry().create("estimator", name, **params)
     assert isinstance(obj, PoseEstimator)
     return obj
 
 
 def dataset(name: str, **params: Any) -> Dataset:
-    """A configured, validated dataset from the registry (e.g. ``dataset("pendulum", seed=1)``)."""
+    """Return a configured, validated dataset from the registry.
+
+    Parameters
+    ----------
+    name : str
+        Registry name of the dataset plugin, as in ``dataset("pendulum", seed=1)``;
+        ``segpose plugins`` lists the installed ones.
+    **params
+        The plugin's constructor parameters, by keyword; those left out take
+        the plugin's defaults.
+
+    Returns
+    -------
+    Dataset
+        A new instance whose :meth:`~segpose.base.Component.validate` has passed.
+
+    Raises
+    ------
+    ~segpose.errors.UnknownPluginError
+        If no dataset plugin named ``name`` is installed.
+    ~segpose.errors.PluginError
+        If two installed plugins share the name ``name``.
+    ~segpose.errors.ParameterError
+        If a parameter is unknown to the plugin or has an invalid value.
+    """
     obj = get_registry().create("dataset", name, **params)
     assert isinstance(obj, Dataset)
     return obj
@@ -54,7 +126,25 @@ def dataset(name: str, **params: Any) -> Dataset:
 def read_trial(path: str | Path, **options: Any) -> Trial:
     """Read a C3D, TRC or CSV recording (or an ISB STA MAT file) into a :class:`Trial`.
 
-    See :func:`segpose.io.read_trial` for the options.
+    Parameters
+    ----------
+    path : str or Path
+        The recording; its extension (``.c3d``, ``.trc``, ``.csv`` or ``.mat``,
+        case-insensitive) picks the reader.
+    **options
+        Keyword options of :func:`segpose.io.read_trial` (clusters, truth file
+        and channel, units and so on), passed through unchanged.
+
+    Returns
+    -------
+    Trial
+        The recording's markers, with the clusters and truth the options name.
+
+    Raises
+    ------
+    ~segpose.errors.DataError
+        If the file is missing, of an unknown type or unusable (the error
+        names the file and the problem).
     """
     from .io import read_trial as _read_trial
 

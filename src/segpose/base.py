@@ -30,11 +30,23 @@ from .data import MarkerTrajectories, PoseSeries, Trial
 
 
 def format_value(value: Any) -> str:
-    """Deterministic short text of a parameter value, used in instance names.
+    """Return a deterministic short text of a parameter value, used in instance names.
 
     Integral floats print as integers (``6.0`` → ``6``), other floats with
     ``repr`` (shortest round-trip), sequences as ``[a,b]`` and mappings as
     ``{k:v}`` with sorted keys.
+
+    Parameters
+    ----------
+    value : object
+        A parameter value: bool, None, int, float (or NumPy scalar), str, dict,
+        list, tuple or ndarray; anything else is shown with ``repr``.
+
+    Returns
+    -------
+    str
+        The text: ``true``/``false`` for booleans, ``none`` for None, strings
+        unchanged, containers formatted element by element.
     """
     if isinstance(value, bool) or value is None:
         return str(value).lower() if isinstance(value, bool) else "none"
@@ -97,11 +109,37 @@ class Component:
         return {n: sig.parameters[n].default for n in cls._param_names()}
 
     def get_params(self) -> dict[str, Any]:
-        """The constructor parameters of this instance, by name."""
+        """Return the constructor parameters of this instance, by name.
+
+        Returns
+        -------
+        dict of str to object
+            Each ``__init__`` parameter name (in signature order) mapped to the
+            attribute of that name, so that ``type(self)(**self.get_params())``
+            equals this instance.
+        """
         return {n: getattr(self, n) for n in self._param_names()}
 
     def with_params(self, **params: Any) -> Component:
-        """A new instance with some parameters changed (this one is unchanged)."""
+        """Return a new instance with some parameters changed (this one is unchanged).
+
+        Parameters
+        ----------
+        **params
+            New values of constructor parameters, by name; the others keep this
+            instance's values.
+
+        Returns
+        -------
+        Component
+            A new instance of the same class. It is not validated: call
+            :meth:`validate` to check it.
+
+        Raises
+        ------
+        TypeError
+            If a name in ``params`` is not a constructor parameter.
+        """
         unknown = set(params) - set(self._param_names())
         if unknown:
             raise TypeError(f"{self.name}: unknown parameter(s) {sorted(unknown)}")
@@ -185,7 +223,19 @@ class Prefilter(Component, ABC):
 
     @abstractmethod
     def apply(self, markers: MarkerTrajectories) -> MarkerTrajectories:
-        """Filter ``markers`` and return new trajectories (the input is not modified)."""
+        """Filter ``markers`` and return new trajectories (the input is not modified).
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The trajectories to filter, NaN where a marker is missing.
+
+        Returns
+        -------
+        MarkerTrajectories
+            The filtered trajectories: same markers, frames, rate and units.
+            NaN samples stay NaN unless :attr:`fills_gaps` is True.
+        """
 
     @property
     def unit_invariant(self) -> bool:
@@ -216,7 +266,25 @@ class PoseEstimator(Component, ABC):
 
     @abstractmethod
     def estimate(self, markers: MarkerTrajectories) -> PoseSeries:
-        """Estimate the cluster's pose in every frame of ``markers``."""
+        """Estimate the cluster's pose in every frame of ``markers``.
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The trajectories of one cluster's markers, NaN where missing.
+
+        Returns
+        -------
+        PoseSeries
+            One pose per frame of ``markers`` (motion since the reference
+            configuration), NaN where the frame has too few usable markers.
+
+        Raises
+        ------
+        ~segpose.errors.DataError
+            If no frame is usable, or there are fewer than three markers, or
+            only collinear ones.
+        """
 
 
 class Dataset(Component, ABC):
@@ -226,7 +294,13 @@ class Dataset(Component, ABC):
 
     @abstractmethod
     def trials(self) -> Iterator[Trial]:
-        """Yield the trials, in a deterministic order, each with a unique ``name``."""
+        """Yield the trials, in a deterministic order, each with a unique ``name``.
+
+        Yields
+        ------
+        Trial
+            The dataset's trials, one at a time.
+        """
 
 
 PLUGIN_KINDS: dict[str, type[Component]] = {

@@ -20,7 +20,14 @@ from .errors import ExperimentError, SegposeError
 
 
 class FailedCellsError(click.exceptions.Exit):
-    """Exit status 1 after a run in which some cells failed (the summary is printed first)."""
+    """Exit status 1 after a run in which some cells failed (the summary is printed first).
+
+    Parameters
+    ----------
+    code : int, default 0
+        The process exit status (:class:`click.exceptions.Exit`'s parameter);
+        segpose raises it with 1.
+    """
 
 
 class _Progress:
@@ -166,7 +173,15 @@ def report_cmd(directory: Path) -> None:
 
 
 def packaged_experiments() -> dict[str, Any]:
-    """The experiments shipped with segpose, by name (``senesh2009``, ``sta-opendata`` …)."""
+    """Return the experiments shipped with segpose, by name.
+
+    Returns
+    -------
+    dict of str to Traversable
+        Each packaged experiment's name (its TOML file name without ``.toml``:
+        ``senesh2009``, ``sta-opendata``, ``demo``) mapped to that file in the
+        ``segpose/experiments`` package data; empty if the folder is absent.
+    """
     root = resources.files("segpose") / "experiments"
     if not root.is_dir():
         return {}
@@ -206,7 +221,13 @@ def reproduce_cmd(name: str, base_dir: Path | None, out: Path, **opts: Any) -> N
 
 
 def register(group: click.Group) -> None:
-    """Attach the ``run``, ``report`` and ``reproduce`` subcommands to the ``segpose`` group."""
+    """Attach the ``run``, ``report`` and ``reproduce`` subcommands to the ``segpose`` group.
+
+    Parameters
+    ----------
+    group : click.Group
+        The command group to extend (the ``segpose`` command line's main group).
+    """
     for cmd in (run_cmd, report_cmd, reproduce_cmd):
         group.add_command(cmd)
 

@@ -1,7 +1,9 @@
 """The data model: marker trajectories, trials with their truth, pose series.
 
-Conventions shared by every part of segpose
--------------------------------------------
+Notes
+-----
+Conventions shared by every part of segpose:
+
 * Time is the first axis of every array; ``T`` is the number of frames.
 * Positions are float64 in the units the object states (``"mm"`` or ``"m"``, or
   ``"cm"``); conversion is explicit (:meth:`MarkerTrajectories.to_units`), never
@@ -60,17 +62,19 @@ class MarkerTrajectories:
     Parameters
     ----------
     positions : array_like, shape (T, n, 3)
-        Marker positions, NaN where a marker is missing.
+        Marker positions in ``units``, NaN where a marker is missing; stored as
+        float64. Infinite coordinates are rejected with a :class:`DataError`.
     names : sequence of str, length n
-        Marker labels, unique.
-    rate : float
-        Sampling rate in Hz.
-    units : str
-        Length unit of ``positions``: ``"mm"``, ``"cm"`` or ``"m"``.
-    start_s : float
-        Time of the first frame in seconds.
+        Marker labels, unique (a repeated name raises :class:`DataError`).
+    rate : float, Hz
+        Sampling rate; must be finite and positive.
+    units : {"mm", "cm", "m"}, default "mm"
+        Length unit of ``positions``.
+    start_s : float, s, default 0.0
+        Time of the first frame.
     source : str, optional
-        Where the data came from (a file path, a dataset name), used in error messages.
+        Where the data came from (a file path, a dataset name), used in error
+        messages; None (the default) if unknown.
 
     Notes
     -----
@@ -141,7 +145,24 @@ class MarkerTrajectories:
 
     # -- derived objects -----------------------------------------------------
     def index(self, name: str) -> int:
-        """Column of marker ``name``; :class:`DataError` naming it if absent."""
+        """Return the column of marker ``name``.
+
+        Parameters
+        ----------
+        name : str
+            A marker label of :attr:`names`.
+
+        Returns
+        -------
+        int
+            The 0-based index of the marker along the second axis of
+            :attr:`positions`.
+
+        Raises
+        ------
+        DataError
+            If the trajectories have no marker ``name`` (the error names it).
+        """
         try:
             return self.names.index(name)
         except ValueError:
@@ -152,14 +173,52 @@ class MarkerTrajectories:
             ) from None
 
     def select(self, names: Sequence[str]) -> MarkerTrajectories:
-        """The markers ``names``, in that order."""
+        """Return the trajectories of the markers ``names``, in that order.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Marker labels of :attr:`names`, in the order wanted in the result.
+
+        Returns
+        -------
+        MarkerTrajectories
+            A new object with positions of shape (T, len(names), 3), the same
+            rate, units, start and source.
+
+        Raises
+        ------
+        DataError
+            If one of ``names`` is not a marker of these trajectories.
+        """
         idx = [self.index(n) for n in names]
         return self.with_positions(self.positions[:, idx, :], names=[self.names[i] for i in idx])
 
     def with_positions(
         self, positions: ArrayLike, names: Sequence[str] | None = None
     ) -> MarkerTrajectories:
-        """A copy with new positions (same rate, units, start and source)."""
+        """Return a copy with new positions (same rate, units, start and source).
+
+        Parameters
+        ----------
+        positions : array_like, shape (T', n', 3)
+            The new marker positions, in the same units as this object, NaN where
+            missing. The number of frames may differ from this object's.
+        names : sequence of str, optional
+            Labels of the ``n'`` new markers; None (the default) keeps the current
+            names, in which case ``n'`` must equal :attr:`n_markers`.
+
+        Returns
+        -------
+        MarkerTrajectories
+            A new, validated object; this one is unchanged.
+
+        Raises
+        ------
+        DataError
+            If ``positions`` and ``names`` do not fit together (see the class
+            parameters).
+        """
         return MarkerTrajectories(
             positions=np.asarray(positions, dtype=np.float64),
             names=tuple(self.names if names is None else names),
@@ -170,7 +229,24 @@ class MarkerTrajectories:
         )
 
     def to_units(self, units: str) -> MarkerTrajectories:
-        """The same trajectories expressed in ``units``."""
+        """Return the same trajectories expressed in ``units``.
+
+        Parameters
+        ----------
+        units : {"mm", "cm", "m"}
+            The target length unit.
+
+        Returns
+        -------
+        MarkerTrajectories
+            The positions scaled to ``units`` (same names, rate, start and
+            source); this very object if it is already in ``units``.
+
+        Raises
+        ------
+        DataError
+            If ``units`` is not a known length unit.
+        """
         if units == self.units:
             return self
         scale = unit_scale(self.units, units)
@@ -179,7 +255,21 @@ class MarkerTrajectories:
         )
 
     def frames(self, start: int, stop: int) -> MarkerTrajectories:
-        """Frames ``start:stop`` (time origin moved accordingly)."""
+        """Return frames ``start:stop``, with the time origin moved accordingly.
+
+        Parameters
+        ----------
+        start : int
+            Index of the first frame kept (0-based).
+        stop : int
+            Index one past the last frame kept (Python slice semantics).
+
+        Returns
+        -------
+        MarkerTrajectories
+            The frames ``positions[start:stop]``, with ``start_s`` advanced by
+            ``start / rate`` seconds so that :attr:`time` keeps its values.
+        """
         return MarkerTrajectories(
             self.positions[start:stop],
             self.names,
@@ -211,23 +301,27 @@ class PoseSeries:
     Parameters
     ----------
     rotations : array_like, shape (T, 3, 3)
-        NaN where the pose is undefined.
+        Rotation matrix of each frame, NaN where the pose is undefined.
     translations : array_like, shape (T, 3)
-        In ``units``; NaN where undefined.
-    rate : float
-        Sampling rate in Hz.
-    units : str
-        Length unit of the translations.
+        Translation of each frame, in ``units``; NaN where undefined.
+    rate : float, Hz
+        Sampling rate; must be finite and positive.
+    units : {"mm", "cm", "m"}, default "mm"
+        Length unit of the translations (and of ``reference``).
     reference : array_like, shape (n, 3), optional
-        For estimator output: the reference configuration, centred on its centroid.
+        For estimator output: the reference configuration, centred on its
+        centroid, in ``units``. None (the default) for a ground truth.
     reference_centroid : array_like, shape (3,), optional
-        Lab position of the reference configuration's centroid.
+        Lab position of the reference configuration's centroid, in ``units``;
+        None by default.
     names : sequence of str, optional
-        Markers the pose was estimated from (order of ``reference``).
+        Markers the pose was estimated from (order of ``reference``); empty by
+        default.
     diagnostics : mapping, optional
-        Per-frame arrays of length T (residuals, weights, flags) and scalar counts.
-    start_s : float
-        Time of the first frame in seconds.
+        Per-frame arrays of length T (residuals, weights, flags) and scalar
+        counts, by name; empty by default.
+    start_s : float, s, default 0.0
+        Time of the first frame.
     """
 
     rotations: NDArray[np.float64]
@@ -280,7 +374,22 @@ class PoseSeries:
         return np.asarray(ok)
 
     def transform(self, points: ArrayLike) -> NDArray[np.float64]:
-        """Apply each frame's pose to ``points`` (shape (n, 3)) → shape (T, n, 3)."""
+        """Apply each frame's pose to ``points``.
+
+        Parameters
+        ----------
+        points : array_like, shape (n, 3)
+            Points in the moving frame, in :attr:`units`: positions relative to
+            the reference centroid for an estimator's output, bone coordinates
+            for a ground truth.
+
+        Returns
+        -------
+        (T, n, 3) ndarray
+            ``rotations[t] @ p + translations[t]`` for every frame ``t`` and
+            point ``p``, in :attr:`units`; NaN on frames where the pose is
+            undefined.
+        """
         p = np.asarray(points, dtype=np.float64)
         return np.einsum("tij,nj->tni", self.rotations, p) + self.translations[:, None, :]
 
@@ -298,15 +407,19 @@ class Truth:
     Parameters
     ----------
     angle_deg : array_like, shape (T,), optional
-        A reference angle in degrees (e.g. the pendulum's encoder angle θ(t)).
+        A reference angle in degrees (e.g. the pendulum's encoder angle θ(t));
+        None (the default) if there is none.
     angle_axis : array_like, shape (3,), optional
-        The lab axis the reference angle is measured about (right-hand rule).
-    poses : mapping of str to PoseSeries
+        The lab axis the reference angle is measured about (right-hand rule);
+        normalised to a unit vector, a zero vector raises :class:`DataError`.
+        None by default.
+    poses : mapping of str to PoseSeries, optional
         For each cluster (or segment) with a known bone pose, that pose in the lab
-        (bone-to-lab rotation, bone origin in the lab).
-    angles : mapping of str to array_like
-        Other reference angle series in degrees, by name (e.g. ``"knee_FE"``).
-    signals : mapping of str to array_like
+        (bone-to-lab rotation, bone origin in the lab); empty by default.
+    angles : mapping of str to array_like, optional
+        Other reference angle series in degrees, shape (T,), by name (e.g.
+        ``"knee_FE"``); empty by default.
+    signals : mapping of str to array_like, optional
         Other measured reference signals, shape (T,), by a name that carries the
         unit (e.g. ``"slider_mm"``, the pendulum slider's position): not compared
         with any estimate, but analysed and plotted (e.g. the slider's frequency
@@ -350,15 +463,18 @@ class Trial:
     ----------
     markers : MarkerTrajectories
         All markers of the trial.
-    clusters : mapping of str to sequence of str
+    clusters : mapping of str to sequence of str, optional
         Named marker subsets (e.g. ``static``, ``appendage``, ``thigh``); every name
-        must be a marker of ``markers``.
-    truth : Truth
-        What is known to be true (may be empty).
-    name : str
+        must be a marker of ``markers`` and no cluster may be empty. Empty by
+        default.
+    truth : Truth, optional
+        What is known to be true; its series must have T frames. Empty by
+        default.
+    name : str, default "trial"
         A short deterministic name of the trial (used in cell names).
-    metadata : mapping
-        Free-form facts: source file, subject, task, units, simulator frequencies …
+    metadata : mapping, optional
+        Free-form facts (source file, subject, task, units, simulator
+        frequencies and so on); empty by default.
     """
 
     markers: MarkerTrajectories
@@ -402,7 +518,24 @@ class Trial:
                 )
 
     def cluster(self, name: str) -> MarkerTrajectories:
-        """The markers of cluster ``name``."""
+        """Return the markers of cluster ``name``.
+
+        Parameters
+        ----------
+        name : str
+            A key of :attr:`clusters`.
+
+        Returns
+        -------
+        MarkerTrajectories
+            The cluster's markers, in the cluster's order (see
+            :meth:`MarkerTrajectories.select`).
+
+        Raises
+        ------
+        DataError
+            If the trial defines no cluster ``name``.
+        """
         if name not in self.clusters:
             raise DataError(
                 f"no cluster {name!r}; the trial defines {sorted(self.clusters)}",
@@ -411,7 +544,25 @@ class Trial:
         return self.markers.select(self.clusters[name])
 
     def with_markers(self, markers: MarkerTrajectories) -> Trial:
-        """A copy with other markers (e.g. prefiltered), same clusters, truth and metadata."""
+        """Return a copy with other markers (e.g. prefiltered).
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The new markers; they must include every cluster's markers and have
+            as many frames as the truth series.
+
+        Returns
+        -------
+        Trial
+            A new trial with ``markers`` and this trial's clusters, truth, name
+            and metadata.
+
+        Raises
+        ------
+        DataError
+            If ``markers`` do not fit the clusters or the truth.
+        """
         return Trial(markers, self.clusters, self.truth, self.name, self.metadata)
 
     def __repr__(self) -> str:

@@ -47,7 +47,7 @@ def fit_rigid(
     *,
     min_markers: int = 3,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Least-squares rigid fit of a reference configuration to each frame (Söderkvist & Wedin 1993).
+    """Fit a reference rigidly to each frame by least squares (Söderkvist & Wedin 1993).
 
     Minimises ``Σ_i w_i |R p_i + d - x_i(t)|²`` per frame over proper rotations
     ``R`` (det = +1, reflections excluded as in Challis 1995) and translations
@@ -56,21 +56,27 @@ def fit_rigid(
     Parameters
     ----------
     reference : array_like, shape (n, 3) or (T, n, 3)
-        Reference positions ``p_i`` (one configuration, or one per frame).
+        Reference positions ``p_i`` (one configuration, or one per frame), in the
+        same units as ``points``; NaN = not usable.
     points : array_like, shape (T, n, 3)
         Measured positions ``x_i(t)``; NaN = missing.
     weights : array_like, shape (n,) or (T, n), optional
-        Non-negative marker weights (default 1).
-    min_markers : int
+        Non-negative marker weights; a marker of weight 0 is left out. None (the
+        default) weighs every marker 1.
+    min_markers : int, default 3
         Frames with fewer usable markers get a NaN pose.
 
     Returns
     -------
     rotations : ndarray, shape (T, 3, 3)
+        The rotation ``R`` of each frame (reference to frame); NaN where the
+        pose is undefined.
     translations : ndarray, shape (T, 3)
+        The translation ``d`` of each frame, in the units of ``points``; NaN
+        where the pose is undefined.
     rms : ndarray, shape (T,)
-        Root-mean-square distance between the fitted and measured markers.
-        NaN where the pose is undefined.
+        Root-mean-square distance between the fitted and measured markers, in
+        the units of ``points``. NaN where the pose is undefined.
 
     Notes
     -----
@@ -182,7 +188,7 @@ def _fit_masked(
 def kabsch_rotations(
     H: ArrayLike, *, method: str = "polar"
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """The proper rotations ``R`` maximising ``tr(R H)`` for cross-covariances ``H`` (T, 3, 3).
+    """Return the proper rotations ``R`` maximising ``tr(R H)`` for cross-covariances ``H``.
 
     This is the rotation step of :func:`fit_rigid` (``H = Σ w p xᵀ``, centred):
     with ``H = U S Vᵀ``, ``R = V diag(1, 1, det(V Uᵀ)) Uᵀ`` (Kabsch 1976; the
@@ -191,8 +197,10 @@ def kabsch_rotations(
     Parameters
     ----------
     H : array_like, shape (T, 3, 3)
-    method : {"polar", "svd"}
-        ``"svd"``: LAPACK's SVD of every frame. ``"polar"`` (default): the same
+        One weighted, centred cross-covariance ``Σ w (p − p̄)(x − x̄)ᵀ`` per
+        frame (reference points ``p``, measured points ``x``); it must be finite.
+    method : {"polar", "svd"}, default "polar"
+        ``"svd"``: LAPACK's SVD of every frame. ``"polar"``: the same
         rotations from a scaled Newton iteration on 3 × 3 cofactors evaluated
         elementwise over all frames, the SVD being kept for the frames where
         that iteration is not certified (see Notes).
@@ -203,7 +211,13 @@ def kabsch_rotations(
         NaN where ``H`` has rank < 2 (second singular value ``≤ COLLINEAR_TOL ×``
         the first): the rotation is not unique there.
     via_svd : ndarray of bool, shape (T,)
-        The frames whose rotation (or rank decision) came from the SVD.
+        The frames whose rotation (or rank decision) came from the SVD (all of
+        them with ``method="svd"``).
+
+    Raises
+    ------
+    ValueError
+        If ``method`` is neither ``"polar"`` nor ``"svd"``.
 
     Notes
     -----
@@ -391,9 +405,19 @@ def _polar_frame(h: Sequence[float]) -> tuple[list[float], bool, bool]:
 
 
 def rotation_angle(R: ArrayLike) -> NDArray[np.float64]:
-    """Angle of each rotation matrix in radians (the screw / helical angle), shape (...,).
+    """Return the angle of each rotation matrix (the screw / helical angle).
 
     Uses ``atan2(|axial vector|, (trace - 1) / 2)``, accurate near 0 and π.
+
+    Parameters
+    ----------
+    R : array_like, shape (..., 3, 3)
+        Rotation matrices (any leading shape); NaN entries give a NaN angle.
+
+    Returns
+    -------
+    ndarray, shape (...,)
+        The rotation angle of each matrix in radians, in [0, π].
     """
     R = np.asarray(R, dtype=np.float64)
     axial = np.stack(
@@ -406,14 +430,42 @@ def rotation_angle(R: ArrayLike) -> NDArray[np.float64]:
 
 
 def rotation_distance(A: ArrayLike, B: ArrayLike) -> NDArray[np.float64]:
-    """Geodesic distance ``angle(A Bᵀ)`` between rotations, radians."""
+    """Return the geodesic distance ``angle(A Bᵀ)`` between rotations.
+
+    Parameters
+    ----------
+    A : array_like, shape (..., 3, 3)
+        First rotation matrices.
+    B : array_like, shape (..., 3, 3)
+        Second rotation matrices; the leading shape broadcasts against ``A``'s.
+
+    Returns
+    -------
+    ndarray, shape (...,)
+        The angle of the relative rotation ``A Bᵀ`` in radians, in [0, π]
+        (see :func:`rotation_angle`).
+    """
     A = np.asarray(A, dtype=np.float64)
     B = np.asarray(B, dtype=np.float64)
     return rotation_angle(A @ np.swapaxes(B, -1, -2))
 
 
 def random_rotation(rng: np.random.Generator, size: int | None = None) -> NDArray[np.float64]:
-    """Uniformly distributed random rotation(s) (QR of a Gaussian matrix, sign-fixed)."""
+    """Draw uniformly distributed random rotations (QR of a Gaussian matrix, sign-fixed).
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The source of randomness (the result depends only on its state).
+    size : int, optional
+        Number of rotations to draw; None (the default) draws a single one.
+
+    Returns
+    -------
+    ndarray
+        One proper rotation matrix of shape (3, 3) if ``size`` is None, else
+        ``size`` of them, shape (size, 3, 3).
+    """
     shape = (1 if size is None else size, 3, 3)
     q, r = np.linalg.qr(rng.standard_normal(shape))
     q = q * np.sign(np.einsum("tii->ti", r))[:, None, :]
@@ -422,7 +474,22 @@ def random_rotation(rng: np.random.Generator, size: int | None = None) -> NDArra
 
 
 def axis_angle_matrix(axis: ArrayLike, angle: ArrayLike) -> NDArray[np.float64]:
-    """Rotation matrices about one unit ``axis`` by ``angle`` (radians, any shape) → (..., 3, 3)."""
+    """Return the rotation matrices about one ``axis`` by ``angle`` (Rodrigues' formula).
+
+    Parameters
+    ----------
+    axis : array_like, shape (3,)
+        The rotation axis; it is normalised, so it need not be a unit vector
+        (but must not be zero).
+    angle : array_like
+        Rotation angle(s) in radians, any shape; positive angles turn by the
+        right-hand rule about ``axis``.
+
+    Returns
+    -------
+    ndarray, shape angle.shape + (3, 3)
+        One rotation matrix per angle.
+    """
     a = np.asarray(axis, dtype=np.float64)
     a = a / np.linalg.norm(a)
     th = np.asarray(angle, dtype=np.float64)

@@ -29,7 +29,7 @@ def _finite(R: NDArray[np.float64]) -> NDArray[np.bool_]:
 def planar_angle(
     rotations: ArrayLike, axis: ArrayLike, *, unwrap: bool = True
 ) -> NDArray[np.float64]:
-    """Angle of each rotation about ``axis`` (the swing–twist "twist" angle), radians.
+    """Return the angle of each rotation about ``axis`` (the swing–twist "twist" angle).
 
     Writing the rotation's unit quaternion as ``(w, v)``, the twist about the
     unit axis ``a`` is ``ψ = 2 atan2(v · a, w)`` (right-hand rule): the rotation
@@ -43,13 +43,20 @@ def planar_angle(
         Proper rotation matrices; NaN where undefined.
     axis : array_like, shape (3,)
         The axis (normalised here), in the frame the rotations act in.
-    unwrap : bool
+    unwrap : bool, default True
         Remove 2π jumps between successive finite frames (:func:`numpy.unwrap`).
 
     Returns
     -------
     ndarray, shape (T,)
-        In (−π, π] unless unwrapped; NaN where the rotation is NaN.
+        The twist angle in radians, in (−π, π] unless unwrapped; NaN where the
+        rotation is NaN.
+
+    Raises
+    ------
+    DataError
+        If ``rotations`` is not of shape (T, 3, 3) or ``axis`` is zero or not
+        finite.
     """
     R = _rotations(rotations)
     a = np.asarray(axis, dtype=np.float64).reshape(3)
@@ -68,26 +75,56 @@ def planar_angle(
 
 
 def helical_angle(rotations: ArrayLike) -> NDArray[np.float64]:
-    """Screw (helical) angle of each rotation, radians in [0, π]; NaN where undefined.
+    """Return the screw (helical) angle of each rotation.
 
     Applied to ``R(t) R(0)ᵀ`` (an estimator's output is already the motion since
     its reference configuration) it is the angle the paper reads off the PCT.
+
+    Parameters
+    ----------
+    rotations : array_like, shape (T, 3, 3)
+        Proper rotation matrices; NaN where undefined.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        The rotation angle in radians, in [0, π]; NaN where the rotation is
+        undefined.
+
+    Raises
+    ------
+    DataError
+        If ``rotations`` is not of shape (T, 3, 3).
     """
     R = _rotations(rotations)
     return np.asarray(rotation_angle(R), dtype=np.float64)
 
 
 def cardan_angles(rotations: ArrayLike, sequence: str = "ZXY") -> NDArray[np.float64]:
-    """Cardan/Euler angles of each rotation, radians, shape (T, 3); NaN where undefined.
+    """Return the Cardan/Euler angles of each rotation.
 
     Parameters
     ----------
     rotations : array_like, shape (T, 3, 3)
-    sequence : str
+        Proper rotation matrices (e.g. a :func:`joint_rotation`); NaN where
+        undefined.
+    sequence : str, default "ZXY"
         Three axis letters as in :meth:`scipy.spatial.transform.Rotation.as_euler`:
         upper case intrinsic (rotating axes), lower case extrinsic (fixed axes).
         ``"ZXY"`` on a knee's joint rotation gives flexion, adduction and
         internal rotation for ISB-style frames (Z medio-lateral, Y long axis).
+
+    Returns
+    -------
+    ndarray, shape (T, 3)
+        The three angles in radians, in the order of ``sequence``; NaN rows
+        where the rotation is undefined.
+
+    Raises
+    ------
+    DataError
+        If ``rotations`` is not of shape (T, 3, 3), or ``sequence`` is not three
+        letters of ``xyz``, all upper or all lower case.
     """
     R = _rotations(rotations)
     if (
@@ -106,7 +143,27 @@ def cardan_angles(rotations: ArrayLike, sequence: str = "ZXY") -> NDArray[np.flo
 
 
 def joint_rotation(proximal: ArrayLike, distal: ArrayLike) -> NDArray[np.float64]:
-    """Rotation of the distal segment in the proximal one, ``proximalᵀ · distal`` (T, 3, 3)."""
+    """Return the rotation of the distal segment in the proximal one, ``proximalᵀ · distal``.
+
+    Parameters
+    ----------
+    proximal : array_like, shape (T, 3, 3)
+        Segment-to-lab rotations of the proximal segment (e.g. the thigh).
+    distal : array_like, shape (T, 3, 3)
+        Segment-to-lab rotations of the distal segment (e.g. the shank), same
+        number of frames.
+
+    Returns
+    -------
+    ndarray, shape (T, 3, 3)
+        The distal-to-proximal rotation of each frame; NaN where either input
+        is NaN.
+
+    Raises
+    ------
+    DataError
+        If either input is not of shape (T, 3, 3) or their lengths differ.
+    """
     P = _rotations(proximal, "proximal")
     D = _rotations(distal, "distal")
     if P.shape != D.shape:
@@ -117,7 +174,7 @@ def joint_rotation(proximal: ArrayLike, distal: ArrayLike) -> NDArray[np.float64
 def bone_pose(
     cluster_pose: PoseSeries, truth_pose: PoseSeries, *, reference_frame: int | None = None
 ) -> PoseSeries:
-    """The bone pose in the lab estimated from a cluster's motion, calibrated at one frame.
+    """Estimate the bone pose in the lab from a cluster's motion, calibrated at one frame.
 
     At the calibration frame ``r`` the bone pose is taken from ``truth_pose``
     (bone → lab rotation ``B(r)``, origin ``o(r)``); the bone is then assumed
@@ -142,6 +199,13 @@ def bone_pose(
     PoseSeries
         The estimated bone pose in the lab, in ``truth_pose``'s units, with
         ``diagnostics["reference_frame"]``.
+
+    Raises
+    ------
+    DataError
+        If the two poses differ in length, ``reference_frame`` is out of range
+        or a frame where either pose is undefined, or (by default) no frame has
+        both poses defined.
     """
     T = cluster_pose.n_frames
     if truth_pose.n_frames != T:

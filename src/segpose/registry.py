@@ -42,7 +42,25 @@ class PluginLoadWarning(UserWarning):
 
 @dataclass(frozen=True)
 class PluginInfo:
-    """One registered plugin class and where it came from."""
+    """One registered plugin class and where it came from.
+
+    Parameters
+    ----------
+    kind : {"prefilter", "estimator", "dataset"}
+        Kind of plugin.
+    name : str
+        Registry name of the plugin (the class's ``name`` attribute).
+    cls : type of Component
+        The plugin class.
+    origin : str
+        Name of the entry point (or registration) that provided the class.
+    distribution : str
+        Name of the distribution that provides it, or ``"<local>"`` for a module
+        registered by hand.
+    version : str
+        Version of the plugin: the class's ``version`` attribute, or else its
+        distribution's version.
+    """
 
     kind: str
     name: str
@@ -52,7 +70,18 @@ class PluginInfo:
     version: str
 
     def describe(self) -> dict[str, Any]:
-        """A JSON-ready description: kind, name, version, origin, parameters, summary."""
+        """Return a JSON-ready description of the plugin.
+
+        Returns
+        -------
+        dict of str to object
+            Keys ``kind``, ``name``, ``version``, ``origin``
+            (``"distribution:origin"``), ``class`` (dotted path), ``summary`` (first
+            line of the class docstring), ``parameters`` (a list of ``{"name",
+            "default", "required"}`` dicts, in signature order, with defaults made
+            JSON-serialisable) and ``notes`` (the class's ``plugin_notes``, or
+            ``""``).
+        """
         params = []
         for pname, default in self.cls.param_defaults().items():
             params.append(
@@ -100,7 +129,21 @@ class Registry:
 
     # -- filling -------------------------------------------------------------
     def load_entry_points(self, group: str = ENTRY_POINT_GROUP) -> None:
-        """Import and register every module of the entry-point group."""
+        """Import and register every module of the entry-point group.
+
+        A module that fails to import is skipped with a
+        :class:`PluginLoadWarning`, and its error is kept in :attr:`load_errors`.
+
+        Parameters
+        ----------
+        group : str, default "segpose"
+            The entry-point group to load (:data:`ENTRY_POINT_GROUP`).
+
+        Warns
+        -----
+        PluginLoadWarning
+            For each module that fails to import or to register.
+        """
         for ep in sorted(md.entry_points(group=group), key=lambda e: e.name):
             dist = ep.dist.name if ep.dist is not None else "<unknown>"
             version = ep.dist.version if ep.dist is not None else "0"
@@ -129,7 +172,28 @@ class Registry:
         """Register one plugin module (or object with hook implementations).
 
         Used by :meth:`load_entry_points`, and by tests or notebooks to add a
-        plugin that is not installed.
+        plugin that is not installed. Registering the same module twice does
+        nothing.
+
+        Parameters
+        ----------
+        module : object
+            A module (or any object) with ``segpose_register_*`` hook
+            implementations.
+        origin : str, optional
+            Name the plugin is known by in messages and in :class:`PluginInfo`;
+            None (the default) uses the module's ``__name__``.
+        distribution : str, default "<local>"
+            Name of the distribution providing the module.
+        version : str, default "0"
+            Version given to plugin classes that set no ``version`` of their own.
+
+        Warns
+        -----
+        PluginLoadWarning
+            If the module cannot be registered with pluggy or one of its hooks
+            fails (e.g. registers a class that is not a plugin); the error is kept
+            in :attr:`load_errors` and the module's other hooks still run.
         """
         origin = str(origin or getattr(module, "__name__", repr(module)))
         if self.pm.is_registered(module):
@@ -189,7 +253,29 @@ class Registry:
 
     # -- lookup --------------------------------------------------------------
     def info(self, kind: str, name: str) -> PluginInfo:
-        """The :class:`PluginInfo` of plugin ``name`` of ``kind``."""
+        """Return the :class:`PluginInfo` of plugin ``name`` of ``kind``.
+
+        Parameters
+        ----------
+        kind : {"prefilter", "estimator", "dataset"}
+            Kind of plugin.
+        name : str
+            Registry name of the plugin.
+
+        Returns
+        -------
+        PluginInfo
+            The registered plugin's class and origin.
+
+        Raises
+        ------
+        ~segpose.errors.PluginError
+            If ``kind`` is not a plugin kind, or two plugins are registered
+            under ``name`` (the message names both).
+        ~segpose.errors.UnknownPluginError
+            If no plugin ``name`` of ``kind`` is registered (the message lists
+            the installed ones and those that failed to load).
+        """
         if kind not in self._plugins:
             raise PluginError(f"unknown plugin kind {kind!r}; kinds: {sorted(self._plugins)}")
         if (kind, name) in self._conflicts:
@@ -213,11 +299,54 @@ class Registry:
             ) from None
 
     def get(self, kind: str, name: str) -> type[Component]:
-        """The class of plugin ``name`` of ``kind``."""
+        """Return the class of plugin ``name`` of ``kind``.
+
+        Parameters
+        ----------
+        kind : {"prefilter", "estimator", "dataset"}
+            Kind of plugin.
+        name : str
+            Registry name of the plugin.
+
+        Returns
+        -------
+        type of Component
+            The plugin class (not an instance).
+
+        Raises
+        ------
+        ~segpose.errors.PluginError
+            As :meth:`info` (unknown kind or name, or a name registered twice).
+        """
         return self.info(kind, name).cls
 
     def create(self, kind: str, name: str, **params: Any) -> Component:
-        """A validated instance of plugin ``name`` with ``params``."""
+        """Return a validated instance of plugin ``name`` with ``params``.
+
+        Parameters
+        ----------
+        kind : {"prefilter", "estimator", "dataset"}
+            Kind of plugin.
+        name : str
+            Registry name of the plugin.
+        **params
+            Constructor parameters of the plugin, by keyword; those left out take
+            their defaults.
+
+        Returns
+        -------
+        Component
+            A new instance on which :meth:`~segpose.base.Component.validate` has
+            passed.
+
+        Raises
+        ------
+        ~segpose.errors.PluginError
+            As :meth:`info` (unknown kind or name, or a name registered twice).
+        ~segpose.errors.ParameterError
+            If a parameter is not one of the plugin's, or ``validate`` rejects a
+            value.
+        """
         cls = self.get(kind, name)
         allowed = cls._param_names()
         unknown = sorted(set(params) - set(allowed))
@@ -232,22 +361,59 @@ class Registry:
         return obj
 
     def names(self, kind: str) -> list[str]:
-        """Sorted names of the usable plugins of ``kind``."""
+        """Return the sorted names of the usable plugins of ``kind``.
+
+        Parameters
+        ----------
+        kind : {"prefilter", "estimator", "dataset"}
+            Kind of plugin.
+
+        Returns
+        -------
+        list of str
+            Registry names, in alphabetical order; names registered more than
+            once (conflicts) are left out.
+
+        Raises
+        ------
+        KeyError
+            If ``kind`` is not a plugin kind.
+        """
         return sorted(n for n in self._plugins[kind] if (kind, n) not in self._conflicts)
 
     def all(self) -> list[PluginInfo]:
-        """Every registered plugin (conflicting ones included), by kind then name."""
+        """Return every registered plugin (conflicting ones included), by kind then name.
+
+        Returns
+        -------
+        list of PluginInfo
+            Sorted by kind, name and distribution.
+        """
         out = [i for kind in self._plugins for i in self._plugins[kind].values()]
         for infos in self._conflicts.values():
             out.extend(infos[1:])
         return sorted(out, key=lambda i: (i.kind, i.name, i.distribution))
 
     def conflicts(self) -> dict[tuple[str, str], list[PluginInfo]]:
-        """Kind and name pairs registered more than once."""
+        """Return the kind and name pairs registered more than once.
+
+        Returns
+        -------
+        dict of (str, str) to list of PluginInfo
+            ``(kind, name)`` mapped to every plugin registered under it, the first
+            registered first. A copy: changing it does not change the registry.
+        """
         return dict(self._conflicts)
 
     def versions(self) -> dict[str, str]:
-        """``{"kind/name": version}`` of every usable plugin (for cache keys and manifests)."""
+        """Return the version of every registered plugin (for cache keys and manifests).
+
+        Returns
+        -------
+        dict of str to str
+            ``"kind/name"`` mapped to the plugin's version, for every plugin
+            registered first under its name (conflicting duplicates left out).
+        """
         return {
             f"{i.kind}/{i.name}": i.version
             for kind in self._plugins
@@ -257,7 +423,13 @@ class Registry:
 
 @lru_cache(maxsize=1)
 def get_registry() -> Registry:
-    """The process-wide registry, built from entry points on first call."""
+    """Return the process-wide registry, built from entry points on first call.
+
+    Returns
+    -------
+    Registry
+        The same object on every call until :func:`reset_registry`.
+    """
     reg = Registry()
     reg.load_entry_points()
     return reg

@@ -17,6 +17,7 @@ from segpose.analysis import (
     error_stats,
     hf_power_ratio,
     lag_seconds,
+    relative_amplitude_error,
 )
 from segpose.errors import DataError, ParameterError
 
@@ -68,6 +69,7 @@ def test_signal_against_itself() -> None:
 def test_e_pct_hand_worked_and_signed() -> None:
     np.testing.assert_allclose(e_pct([10.0, -8.0, 5.0], [9.0, -10.0, -5.0]), [10.0, -25.0, 0.0])
     assert np.isnan(e_pct([0.0, np.nan], [1.0, 1.0])).all()
+    assert e_pct is relative_amplitude_error  # the column's name and the descriptive one
     # a scaled estimate: the spline is linear in the data, so E% is exact at every apex
     x = rig_like(T)
     c = compare_angle(T, x, 0.9 * x)

@@ -27,26 +27,28 @@ class FileDataset(Dataset):
         A ``.c3d``/``.trc``/``.csv`` file, a folder (every such file in it,
         sorted by name) or a glob pattern; relative to the current directory
         (the experiment runner resolves experiment-relative paths first).
-    truth : str or None
+        Required: the default ``""`` fails :meth:`validate`.
+    truth : str or None, default None
         Truth file: a truth CSV (``time,theta_deg`` angle columns and/or
         ``<seg>_r11..r33,<seg>_x,_y,_z`` pose columns) or a C3D file with the
         analog ``truth_channel``. None: no truth (unless ``truth_channel``).
-    clusters : dict or None
+    clusters : dict or None, default None
         Cluster name → list of marker names or glob patterns. None: one
         cluster ``"all"`` with every marker.
-    angle_axis : list of 3 floats or None
-        Lab axis of the truth angle.
-    units : str or None
-        Override the file's length unit ("mm", "cm", "m").
-    zero_is_missing : bool
+    angle_axis : list of 3 floats or None, default None
+        Lab axis of the truth angle (non-zero).
+    units : {"mm", "cm", "m"} or None, default None
+        Override the file's length unit; None keeps the unit the file declares.
+    zero_is_missing : bool, default True
         C3D: a marker at exactly (0, 0, 0) is missing.
-    truth_channel : str or None
+    truth_channel : str or None, default None
         C3D analog channel (or truth-CSV column) that holds the truth angle;
         with ``truth`` None it is read from the marker file itself.
-    truth_scale : float
-        Degrees per analog unit of ``truth_channel``.
-    rate_hz : float or None
-        Sampling rate for CSV files without time column or ``# rate_hz`` line.
+    truth_scale : float, default 1.0
+        Degrees per analog unit of ``truth_channel`` (non-zero).
+    rate_hz : float or None, Hz, default None
+        Sampling rate for CSV files without time column or ``# rate_hz`` line;
+        None: from the file.
     """
 
     name = "file"
@@ -74,7 +76,17 @@ class FileDataset(Dataset):
         self.rate_hz = rate_hz
 
     def validate(self) -> None:
-        """Check the parameters' types (files are opened only by :meth:`trials`)."""
+        """Check the parameters' types (files are opened only by :meth:`trials`).
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            Naming the first invalid parameter: an empty ``path``; a non-string
+            ``truth`` or ``truth_channel``; ``clusters`` that do not map names to
+            non-empty lists of strings; an ``angle_axis`` that is not a non-zero
+            3-vector; an unknown ``units``; a non-bool ``zero_is_missing``; a zero
+            or non-finite ``truth_scale``; or a ``rate_hz`` that is not > 0.
+        """
 
         def bad(p: str, msg: str) -> ParameterError:
             return ParameterError(self.name, p, msg)
@@ -123,7 +135,21 @@ class FileDataset(Dataset):
             raise bad("rate_hz", f"must be > 0, got {self.rate_hz!r}")
 
     def files(self) -> list[Path]:
-        """The files this dataset reads, sorted; :class:`DataError` if there is none."""
+        """Return the files this dataset reads, sorted.
+
+        Returns
+        -------
+        list of Path
+            Every ``.c3d``, ``.trc`` or ``.csv`` file of the folder ``path``
+            (sorted by name), every file the glob pattern ``path`` matches
+            (sorted), or ``[Path(path)]`` for a single file (not checked here:
+            reading it reports a missing file).
+
+        Raises
+        ------
+        ~segpose.errors.DataError
+            If the folder holds no such file or the pattern matches none.
+        """
         p = Path(self.path)
         if p.is_dir():
             found = sorted(f for f in p.iterdir() if f.suffix.lower() in EXTENSIONS)
@@ -138,7 +164,21 @@ class FileDataset(Dataset):
         return [p]
 
     def trials(self) -> Iterator[Trial]:
-        """One trial per file, named after the file (stem, or relative path when stems repeat)."""
+        """Yield one trial per file, named after the file (stem, or path when stems repeat).
+
+        Yields
+        ------
+        Trial
+            Each file of :meth:`files` read by :func:`segpose.io.read_trial` with
+            this dataset's clusters, truth and reading options, in file order.
+            The name is the file's stem, or its path without extension when two
+            files share a stem.
+
+        Raises
+        ------
+        ~segpose.errors.DataError
+            If there is no file (see :meth:`files`) or a file cannot be read.
+        """
         files = self.files()
         stems = [f.stem for f in files]
         for f in files:
@@ -167,5 +207,13 @@ def _numeric(v: Any) -> bool:
 
 @segpose.hookimpl
 def segpose_register_datasets(register):  # type: ignore[no-untyped-def]
-    """Register :class:`FileDataset`."""
+    """Register :class:`FileDataset`.
+
+    Parameters
+    ----------
+    register : callable
+        The registry's callback ``register(cls)`` for
+        :class:`segpose.base.Dataset` subclasses; called once, with
+        :class:`FileDataset`.
+    """
     register(FileDataset)

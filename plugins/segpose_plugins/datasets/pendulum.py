@@ -38,57 +38,57 @@ class Pendulum(Dataset):
 
     Parameters
     ----------
-    duration_s : float
-        Length of the recording, s.
-    rate_hz : float
-        Sampling rate of the markers and the encoder, Hz.
-    noise_mm : float
+    duration_s : float, s, default 20.0
+        Length of the recording (at least 2 frames at ``rate_hz``).
+    rate_hz : float, Hz, default 120.0
+        Sampling rate of the markers and the encoder.
+    noise_mm : float, mm, default 0.15
         Standard deviation of the i.i.d. Gaussian noise on each marker
         coordinate, mm (the paper's Vicon error is 0.1–0.2 mm).
-    seed : int
+    seed : int, default 0
         Seed of the noise and occlusion generator.
-    theta0_deg : float
-        Initial pendulum angle, degrees (released from rest).
-    slider_offset_mm : float
+    theta0_deg : float, degrees, default 20.0
+        Initial pendulum angle (released from rest), within (−180, 180).
+    slider_offset_mm : float, mm, default 10.0
         Initial slider displacement from its static equilibrium along the rod,
         mm (positive = away from the hinge).
-    preset : str
+    preset : {"paper", "close"}, default "paper"
         Geometry the paper does not give: ``"paper"`` (the paper's I_total;
         slider frequency ≈ 1.95 × pendulum frequency) or ``"close"`` (a short
         pendulum whose frequency is within 15 % of the slider's).
-    pendulum_mass_kg, slider_mass_kg : float
-        Rod mass M and slider mass m (paper: 0.922 and 2.05 kg).
-    spring_n_per_m : float
-        Total spring stiffness k (paper: 187.5 N/m).
-    inertia_kg_m2 : float or None
+    pendulum_mass_kg, slider_mass_kg : float, kg
+        Rod mass M and slider mass m (defaults: the paper's 0.922 and 2.05 kg).
+    spring_n_per_m : float, N/m, default 187.5
+        Total spring stiffness k (the paper's value).
+    inertia_kg_m2 : float or None, kg m², default None
         I_total, moment of inertia about the hinge with the slider at rest
         (paper: 0.4278 kg m²). None: the preset's value.
-    rod_com_mm : float or None
-        Distance of the rod's centre of mass from the hinge, mm. None: preset.
-    slider_equilibrium_mm : float or None
+    rod_com_mm : float or None, mm, default None
+        Distance of the rod's centre of mass from the hinge. None: preset.
+    slider_equilibrium_mm : float or None, mm, default None
         Distance of the slider centre from the hinge at static equilibrium
-        (θ = 0), mm; the spring-neutral position is ``m g / k`` closer. None: preset.
-    static_centre_mm : float or None
-        Distance of the static marker plate from the hinge, mm. None: preset.
-    hinge_damping_nms : float
-        Viscous damping of the hinge, N m s/rad.
-    slider_damping_nsm : float
-        Viscous damping of the slider, N s/m.
-    wobble_deg : float
+        (θ = 0); the spring-neutral position is ``m g / k`` closer. None: preset.
+    static_centre_mm : float or None, mm, default None
+        Distance of the static marker plate from the hinge. None: preset.
+    hinge_damping_nms : float, N m s/rad, default 0.0
+        Viscous damping of the hinge (≥ 0).
+    slider_damping_nsm : float, N s/m, default 0.0
+        Viscous damping of the slider (≥ 0).
+    wobble_deg : float, degrees, default 0.0
         Amplitude of the slider cluster's rotation about its own centre (about
-        the hinge-parallel axis), degrees.
-    wobble_mm : float
+        the hinge-parallel axis).
+    wobble_mm : float, mm, default 0.0
         Amplitude of the slider cluster's shift perpendicular to the rod in the
-        swing plane, mm.
-    wobble_hz : float or None
-        Frequency of the wobble, Hz; None: the slider's natural frequency.
-    wobble_phase_deg : float
-        Phase of the wobble, degrees: angle and shift are
+        swing plane.
+    wobble_hz : float or None, Hz, default None
+        Frequency of the wobble; None: the slider's natural frequency.
+    wobble_phase_deg : float, degrees, default 0.0
+        Phase of the wobble: angle and shift are
         ``amplitude × sin(2π f t + phase)``.
-    occlusion_rate : float
+    occlusion_rate : float, 1/s, default 0.0
         Expected number of dropouts per marker per second (0: none).
-    occlusion_s : float
-        Length of each dropout, s (at least one frame).
+    occlusion_s : float, s, default 0.1
+        Length of each dropout (at least one frame).
     """
 
     name = "pendulum"
@@ -157,7 +157,20 @@ class Pendulum(Dataset):
         return ParameterError(self.name, parameter, message)
 
     def validate(self) -> None:
-        """Check every parameter; a list (a grid) is refused: grids belong in the experiment file."""
+        """Check every parameter; a list (a grid) is refused: grids belong in the experiment file.
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            Naming the first invalid parameter: a list, tuple, array, dict or set
+            value; a non-integer ``seed``; a non-finite number; a non-positive
+            duration, rate, mass, stiffness, dropout length, wobble frequency or
+            given inertia, rod or slider distance; a negative noise, damping or
+            occlusion rate; an unknown ``preset``; ``|theta0_deg| ≥ 180``; fewer
+            than 2 frames; an ``inertia_kg_m2`` not above the slider's own
+            ``m r_eq²``; or a ``slider_offset_mm`` that puts the slider at or
+            beyond the hinge.
+        """
         for pname, value in self.get_params().items():
             if isinstance(value, list | tuple | np.ndarray | dict | set):
                 raise self._error(
@@ -199,7 +212,15 @@ class Pendulum(Dataset):
             raise self._error("slider_offset_mm", "puts the slider at or beyond the hinge")
 
     def geometry(self) -> dict[str, float]:
-        """The geometry in use: the preset's values, overridden by explicit parameters."""
+        """Return the geometry in use: the preset's values, overridden by explicit parameters.
+
+        Returns
+        -------
+        dict of str to float
+            ``inertia_kg_m2`` (kg m²), ``rod_com_mm``, ``slider_equilibrium_mm``
+            and ``static_centre_mm`` (mm): the parameter's value where it is not
+            None, else the preset's.
+        """
         out = dict(PRESETS[self.preset])
         for key in out:
             value = getattr(self, key)
@@ -208,7 +229,15 @@ class Pendulum(Dataset):
         return out
 
     def rig(self) -> Rig:
-        """The mechanical model these parameters describe (SI units)."""
+        """Return the mechanical model these parameters describe (SI units).
+
+        Returns
+        -------
+        Rig
+            Masses (kg), stiffness (N/m), ``I_total`` (kg m²), the rod's
+            centre-of-mass and the slider's equilibrium distances (m) and the
+            dampings, from the parameters and :meth:`geometry`.
+        """
         g = self.geometry()
         return Rig(
             M=float(self.pendulum_mass_kg),
@@ -223,7 +252,21 @@ class Pendulum(Dataset):
 
     # ------------------------------------------------------------ trials ----
     def simulate(self) -> dict[str, Any]:
-        """Noise-free simulation: times, states (θ, r, θ̇, ṙ), energy and marker positions."""
+        """Run the noise-free simulation: times, states (θ, r, θ̇, ṙ), energy and marker positions.
+
+        The parameters are not validated here (:meth:`trials` does it).
+
+        Returns
+        -------
+        dict of str to object
+            With T = ``round(duration_s * rate_hz)`` frames: ``time_s`` (T,) in s;
+            ``state`` (4, T): θ (rad), r (m), θ̇ (rad/s), ṙ (m/s); ``energy_j``
+            (T,) the total mechanical energy in J; ``rig`` the :class:`Rig`;
+            ``positions`` (T, 9, 3) the markers S1–S4 then A1–A5 in the lab, mm,
+            without noise or occlusion; ``rotations`` (T, 3, 3) the rod-to-lab
+            rotation; ``static_body`` (4, 3) the static markers in rod
+            coordinates, mm.
+        """
         rig = self.rig()
         n = round(self.duration_s * self.rate_hz)
         t = np.arange(n) / float(self.rate_hz)
@@ -250,7 +293,22 @@ class Pendulum(Dataset):
         }
 
     def trials(self) -> Iterator[Trial]:
-        """Yield the one simulated trial (deterministic given the parameters)."""
+        """Yield the one simulated trial (deterministic given the parameters).
+
+        Yields
+        ------
+        Trial
+            Named after the instance's label: 9 markers in mm with noise and
+            occlusions (NaN), clusters ``static``, ``appendage`` and ``all``, the
+            truth (encoder angle about the hinge axis, the rod's pose for every
+            cluster, the slider displacement ``slider_mm``) and metadata (natural
+            frequencies, geometry, energy drift, occluded samples).
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            If a parameter is invalid (see :meth:`validate`).
+        """
         self.validate()
         sim = self.simulate()
         rig: Rig = sim["rig"]
@@ -297,5 +355,13 @@ class Pendulum(Dataset):
 
 @segpose.hookimpl
 def segpose_register_datasets(register):  # type: ignore[no-untyped-def]
-    """Register :class:`Pendulum`."""
+    """Register :class:`Pendulum`.
+
+    Parameters
+    ----------
+    register : callable
+        The registry's callback ``register(cls)`` for
+        :class:`segpose.base.Dataset` subclasses; called once, with
+        :class:`Pendulum`.
+    """
     register(Pendulum)

@@ -29,12 +29,13 @@ class STADataset(Dataset):
     Parameters
     ----------
     path : str
-        A ``.mat`` file or a folder of them (sorted by name).
-    rate_hz : float or None
+        A ``.mat`` file or a folder of them (sorted by name). Required: the
+        default ``""`` fails :meth:`validate`.
+    rate_hz : float or None, Hz, default None
         Sampling rate; None: from each file's ``info`` (the reference rate).
-    gra_layout : str
+    gra_layout : {"row", "column"}, default "row"
         Reading of the 9 numbers of ``gRa``: "row" (verified) or "column".
-    raw_markers : bool
+    raw_markers : bool, default False
         Use the markers before the contributors' gap filling (``mrk_raw``,
         with NaN gaps) where a file provides them (S2M).
     """
@@ -54,7 +55,15 @@ class STADataset(Dataset):
         self.raw_markers = raw_markers
 
     def validate(self) -> None:
-        """Check the parameters' types (files are opened only by :meth:`trials`)."""
+        """Check the parameters' types (files are opened only by :meth:`trials`).
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            Naming the first invalid parameter: an empty ``path``, a ``rate_hz``
+            that is not a positive number, a ``gra_layout`` other than ``"row"``
+            or ``"column"``, or a non-bool ``raw_markers``.
+        """
         if not isinstance(self.path, str | Path) or not str(self.path):
             raise ParameterError(
                 self.name, "path", f"must be a .mat file or a folder, got {self.path!r}"
@@ -78,7 +87,19 @@ class STADataset(Dataset):
             )
 
     def files(self) -> list[Path]:
-        """The MAT files read, sorted."""
+        """Return the MAT files read, sorted.
+
+        Returns
+        -------
+        list of Path
+            Every ``.mat`` file of the folder ``path``, sorted by name, or
+            ``[Path(path)]`` for a single file (not checked here).
+
+        Raises
+        ------
+        ~segpose.errors.DataError
+            If the folder holds no ``.mat`` file.
+        """
         p = Path(self.path)
         if p.is_dir():
             found = sorted(f for f in p.iterdir() if f.suffix.lower() == ".mat")
@@ -88,7 +109,22 @@ class STADataset(Dataset):
         return [p]
 
     def trials(self) -> Iterator[Trial]:
-        """Yield every usable trial of every file, in file order."""
+        """Yield every usable trial of every file, in file order.
+
+        Yields
+        ------
+        Trial
+            Each subject/trial of each file, as read by
+            :func:`segpose.io.sta.read_sta`: one cluster per segment, markers in
+            mm, ``truth.poses`` the bone poses. Files without bone poses are
+            skipped with a warning.
+
+        Raises
+        ------
+        ~segpose.errors.DataError
+            If there is no file, a file cannot be read, or no file yields a
+            usable trial.
+        """
         n = 0
         for f in self.files():
             # read_sta warns once for a file it skips (UNIMELB)
@@ -104,5 +140,13 @@ class STADataset(Dataset):
 
 @segpose.hookimpl
 def segpose_register_datasets(register):  # type: ignore[no-untyped-def]
-    """Register :class:`STADataset`."""
+    """Register :class:`STADataset`.
+
+    Parameters
+    ----------
+    register : callable
+        The registry's callback ``register(cls)`` for
+        :class:`segpose.base.Dataset` subclasses; called once, with
+        :class:`STADataset`.
+    """
     register(STADataset)

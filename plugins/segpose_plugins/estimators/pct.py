@@ -38,7 +38,23 @@ BLOCK = 4096
 
 
 def inertia_from_moments(M: np.ndarray, n_visible: np.ndarray) -> np.ndarray:
-    """Inertia tensor (..., 3, 3) of unit-mean weights, ``m (tr C · 1 − C)`` (eq. 1's I(t))."""
+    """Return the inertia tensor of unit-mean weights, ``m (tr C · 1 − C)`` (eq. 1's I(t)).
+
+    Parameters
+    ----------
+    M : ndarray, shape (B, 10)
+        Weighted moments summed over the markers (``moment_features @ w``): Σw,
+        Σwx, Σwy, Σwz, Σwxx, Σwyy, Σwzz, Σwxy, Σwxz, Σwyz, in the trial's units.
+    n_visible : ndarray, shape (B,)
+        Number ``m`` of markers in each sum (the weights are normalised to mean
+        1 over them, so the total mass is ``m``).
+
+    Returns
+    -------
+    ndarray, shape (B, 3, 3)
+        The inertia tensor ``m (tr C · 1 − C)`` of each row, with ``C`` the
+        weighted covariance of the positions, in the trial's units².
+    """
     C = covariance_from_moments(M)
     tr = np.trace(C, axis1=-2, axis2=-1)
     return n_visible[..., None, None] * (tr[..., None, None] * np.eye(3) - C)
@@ -87,24 +103,34 @@ class PCTEstimator(PoseEstimator):
 
     Parameters
     ----------
-    reference, reference_frame, static_positions, static_units
-        The rest configuration, as for the ``svd`` estimator.
-    alpha_max : float
+    reference : {"first", "frame", "mean", "static"}, default "first"
+        The rest configuration, as for the ``svd`` estimator: the first complete
+        frame, the frame ``reference_frame``, the trial's rigid Procrustes mean
+        shape, or a static trial's positions ``static_positions``.
+    reference_frame : int, default 0
+        0-based frame used when ``reference="frame"``; must be ≥ 0.
+    static_positions : mapping of str to [x, y, z], optional
+        Marker positions of a static trial, by marker name, in ``static_units``;
+        required by ``reference="static"``. None by default.
+    static_units : {"mm", "cm", "m"}, default "mm"
+        Units of ``static_positions``.
+    alpha_max : float, default 5.0
         Largest distribution parameter (dimensionless); at α the most displaced
         marker weighs ``exp(−α)`` relative to an undisplaced one.
-    grid_points : int
-        Number of α values of the global search grid over ``[0, alpha_max]``.
-    tracking : {"previous", "rigid_fit"}
+    grid_points : int, default 32
+        Number of α values of the global search grid over ``[0, alpha_max]``,
+        at least 3.
+    tracking : {"previous", "rigid_fit"}, default "rigid_fit"
         Axis continuity rule: with the previous frame (A4) or with the
         unweighted least-squares fit of each frame.
-    noise_mm : float
+    noise_mm : float, mm, default 0.2
         Standard deviation of the marker noise on each coordinate, mm (≥ 0;
         converted to the data's units). Values of α whose ``|Λ_s − Λ_0|`` is
         within ``NOISE_KAPPA`` = 2 noise standard deviations of the global
         minimum tie with it (see :mod:`segpose_plugins.estimators._pct_objective`).
         The default, 0.2 mm, is the upper end of the paper's Vicon error
         (0.1–0.2 mm). 0: ties within rounding only.
-    tie_break : {"smallest_alpha", "conditioning"}
+    tie_break : {"smallest_alpha", "conditioning"}, default "smallest_alpha"
         Among tied α: the smallest (closest to the rest weights; fast), or the
         one whose inertia tensors now and at rest have the largest smallest
         relative eigen-gap (best-determined axes; about 15 % slower).
@@ -149,7 +175,16 @@ class PCTEstimator(PoseEstimator):
         self.tie_break = tie_break
 
     def validate(self) -> None:
-        """Check every parameter."""
+        """Check every parameter.
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            Naming the first invalid parameter: an invalid reference choice, an
+            ``alpha_max`` that is not a finite number > 0, a ``grid_points`` that is
+            not an int ≥ 3, an unknown ``tracking`` or ``tie_break``, or a
+            ``noise_mm`` that is not a finite number ≥ 0.
+        """
         validate_reference_of(self)
         a = self.alpha_max
         if isinstance(a, bool) or not isinstance(a, int | float) or not np.isfinite(a) or a <= 0:
@@ -204,7 +239,29 @@ class PCTEstimator(PoseEstimator):
         return u, R_fit, alpha, gap, gap_min, tau, cond, lam0, w, ev, A, B
 
     def estimate(self, markers: MarkerTrajectories) -> PoseSeries:
-        """Estimate the cluster's motion since rest in every frame."""
+        """Estimate the cluster's motion since rest in every frame.
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The trajectories of one cluster's markers, NaN where missing.
+
+        Returns
+        -------
+        PoseSeries
+            The motion since the rest configuration (centred reference and its
+            centroid included), in the units of ``markers``; NaN where fewer than
+            3 visible, non-collinear markers remain. Diagnostics as listed in the
+            Notes of the class.
+
+        Raises
+        ------
+        ~segpose.errors.DataError
+            If the rest configuration cannot be built (unusable cluster, bad
+            ``reference_frame``, a marker missing from ``static_positions``,
+            collinear reference), or no frame has 3 visible, non-collinear
+            markers.
+        """
         ref = reference_configuration(
             markers,
             method=self.reference,
@@ -305,5 +362,13 @@ class PCTEstimator(PoseEstimator):
 
 @segpose.hookimpl
 def segpose_register_estimators(register):  # type: ignore[no-untyped-def]
-    """Register :class:`PCTEstimator`."""
+    """Register :class:`PCTEstimator`.
+
+    Parameters
+    ----------
+    register : callable
+        The registry's callback ``register(cls)`` for
+        :class:`segpose.base.PoseEstimator` subclasses; called once, with
+        :class:`PCTEstimator`.
+    """
     register(PCTEstimator)

@@ -30,15 +30,22 @@ PAIR_BLOCK = 2_000_000
 
 
 def triangle_table(markers: MarkerTrajectories) -> dict[str, NDArray]:
-    """Every marker triangle with its deformation index and shape quality.
+    """Return every marker triangle with its deformation index and shape quality.
+
+    Parameters
+    ----------
+    markers : MarkerTrajectories
+        The cluster's trajectories (n markers), NaN where missing.
 
     Returns
     -------
-    dict with
+    dict of str to ndarray
+        With ``E = n (n − 1) (n − 2) / 6`` triangles:
         ``triangles`` (E, 3) int marker indices (ascending);
         ``index`` (E,) deformation index in the trial's units: the RMS, over the
         three sides and the frames in which a side's two markers are visible,
-        of the side length's deviation from its trial mean;
+        of the side length's deviation from its trial mean (inf if a side's two
+        markers are never visible together);
         ``quality`` (E,) ``4√3 · area / (a² + b² + c²)`` of the mean-side triangle
         (1 equilateral, 0 collinear).
     """
@@ -93,11 +100,21 @@ class SolidificationEstimator(PoseEstimator):
 
     Parameters
     ----------
-    reference, reference_frame, static_positions, static_units
-        The reference configuration of the whole cluster, as for ``svd``.
-    min_quality : float
+    reference : {"first", "frame", "mean", "static"}, default "first"
+        The reference configuration of the whole cluster, as for ``svd``: the
+        first complete frame, the frame ``reference_frame``, the trial's rigid
+        Procrustes mean shape, or a static trial's positions ``static_positions``.
+    reference_frame : int, default 0
+        0-based frame used when ``reference="frame"``; must be ≥ 0.
+    static_positions : mapping of str to [x, y, z], optional
+        Marker positions of a static trial, by marker name, in ``static_units``;
+        required by ``reference="static"``. None by default.
+    static_units : {"mm", "cm", "m"}, default "mm"
+        Units of ``static_positions``.
+    min_quality : float, default 0.2
         Triangles with ``4√3 · area / Σ side²`` below this (0 collinear, 1
-        equilateral) are used only when no better-shaped triangle is complete.
+        equilateral) are used only when no better-shaped triangle is complete;
+        must be in [0, 1].
 
     Notes
     -----
@@ -125,14 +142,41 @@ class SolidificationEstimator(PoseEstimator):
         self.min_quality = min_quality
 
     def validate(self) -> None:
-        """Check every parameter."""
+        """Check every parameter.
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            Naming the first invalid parameter: an invalid reference choice, or a
+            ``min_quality`` that is not a number in [0, 1].
+        """
         validate_reference_of(self)
         q = self.min_quality
         if isinstance(q, bool) or not isinstance(q, int | float) or not 0 <= q <= 1:
             raise ParameterError(self.name, "min_quality", f"must be a number in [0, 1], got {q!r}")
 
     def estimate(self, markers: MarkerTrajectories) -> PoseSeries:
-        """Fit the rigid least-deformed triangle to every frame."""
+        """Fit the rigid least-deformed triangle to every frame.
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The trajectories of one cluster's markers, NaN where missing.
+
+        Returns
+        -------
+        PoseSeries
+            The motion since the cluster's reference configuration (centred
+            reference and its centroid included), in the units of ``markers``;
+            NaN where no non-collinear triangle is complete. Diagnostics as
+            listed in the Notes of the class.
+
+        Raises
+        ------
+        ~segpose.errors.DataError
+            If the reference configuration cannot be built, no marker triangle is
+            non-collinear, or no frame has a complete non-collinear triangle.
+        """
         ref = reference_configuration(
             markers,
             method=self.reference,
@@ -209,5 +253,13 @@ class SolidificationEstimator(PoseEstimator):
 
 @segpose.hookimpl
 def segpose_register_estimators(register):  # type: ignore[no-untyped-def]
-    """Register :class:`SolidificationEstimator`."""
+    """Register :class:`SolidificationEstimator`.
+
+    Parameters
+    ----------
+    register : callable
+        The registry's callback ``register(cls)`` for
+        :class:`segpose.base.PoseEstimator` subclasses; called once, with
+        :class:`SolidificationEstimator`.
+    """
     register(SolidificationEstimator)

@@ -26,14 +26,43 @@ from ._reference import cluster_pose, reference_configuration, validate_referenc
 def marker_weights(
     weights: Mapping[str, float] | None, names: Sequence[str]
 ) -> NDArray[np.float64] | None:
-    """Per-marker weights in the order of ``names`` (markers not in the mapping weigh 1)."""
+    """Return per-marker weights in the order of ``names`` (markers not in the mapping weigh 1).
+
+    Parameters
+    ----------
+    weights : mapping of str to float or None
+        Weights by marker name (e.g. the estimator's ``weights`` parameter), or
+        None for equal weights.
+    names : sequence of str
+        The cluster's marker names, in the order of its columns.
+
+    Returns
+    -------
+    ndarray, shape (len(names),), or None
+        The weight of each marker, 1.0 for a marker the mapping does not name;
+        None if ``weights`` is None (every marker weighs the same).
+    """
     if weights is None:
         return None
     return np.array([float(weights.get(n, 1.0)) for n in names])
 
 
 def validate_weights(owner: str, weights: Mapping[str, float] | None) -> None:
-    """Weights must be a mapping marker name → finite number ≥ 0."""
+    """Check that ``weights`` is a mapping marker name → finite number ≥ 0 (or None).
+
+    Parameters
+    ----------
+    owner : str
+        Name of the plugin that owns the parameter, for the error message.
+    weights : mapping of str to float or None
+        The ``weights`` parameter to check; None is valid (equal weights).
+
+    Raises
+    ------
+    ~segpose.errors.ParameterError
+        Naming ``weights`` if it is not a mapping, or a weight is a bool, not a
+        number, not finite or negative.
+    """
     if weights is None:
         return
     if not isinstance(weights, Mapping):
@@ -62,18 +91,20 @@ class SVDEstimator(PoseEstimator):
 
     Parameters
     ----------
-    reference : {"first", "frame", "mean", "static"}
+    reference : {"first", "frame", "mean", "static"}, default "first"
         The reference configuration: the first complete frame, the frame
         ``reference_frame``, the trial's rigid Procrustes mean shape, or a static
         trial's positions ``static_positions``.
-    reference_frame : int
-        0-based frame used when ``reference="frame"``.
+    reference_frame : int, default 0
+        0-based frame used when ``reference="frame"``; must be ≥ 0.
     static_positions : mapping of str to [x, y, z], optional
-        Marker positions of a static trial, by marker name, in ``static_units``.
-    static_units : {"mm", "cm", "m"}
+        Marker positions of a static trial, by marker name, in ``static_units``;
+        required by ``reference="static"``. None by default.
+    static_units : {"mm", "cm", "m"}, default "mm"
         Units of ``static_positions``.
     weights : mapping of str to float, optional
-        Non-negative per-marker weights by name (markers not listed weigh 1).
+        Non-negative per-marker weights by name (markers not listed weigh 1; a
+        marker of weight 0 is left out). None (the default): equal weights.
 
     Notes
     -----
@@ -100,12 +131,38 @@ class SVDEstimator(PoseEstimator):
         self.weights = weights
 
     def validate(self) -> None:
-        """Check the reference choice and the weights."""
+        """Check the reference choice and the weights.
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            Naming the first invalid parameter (see the class parameters).
+        """
         validate_reference_of(self)
         validate_weights(self.name, self.weights)
 
     def reference_of(self, markers: MarkerTrajectories) -> NDArray[np.float64]:
-        """The reference configuration (n, 3) in lab coordinates chosen by the parameters."""
+        """Return the reference configuration chosen by the parameters, in lab coordinates.
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The cluster's trajectories.
+
+        Returns
+        -------
+        ndarray, shape (n, 3)
+            One position per marker of ``markers``, in their units (not
+            centred), with no NaN.
+
+        Raises
+        ------
+        ~segpose.errors.DataError
+            If the cluster is unusable (fewer than 3 markers, nothing visible),
+            ``reference_frame`` is beyond the last frame or has too few visible
+            markers, a marker is missing from ``static_positions``, or the
+            reference markers are collinear.
+        """
         return reference_configuration(
             markers,
             method=self.reference,
@@ -115,7 +172,28 @@ class SVDEstimator(PoseEstimator):
         )
 
     def estimate(self, markers: MarkerTrajectories) -> PoseSeries:
-        """Fit the reference configuration to every frame of ``markers``."""
+        """Fit the reference configuration to every frame of ``markers``.
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The trajectories of one cluster's markers, NaN where missing.
+
+        Returns
+        -------
+        PoseSeries
+            The motion since the reference configuration (centred reference and
+            its centroid included), in the units of ``markers``, NaN where fewer
+            than 3 usable markers remain or they are collinear; diagnostics
+            ``residual_mm``, ``n_markers`` and ``n_undefined`` (see Notes of the
+            class).
+
+        Raises
+        ------
+        ~segpose.errors.DataError
+            If the reference cannot be built (see :meth:`reference_of`) or no
+            frame has 3 visible, non-collinear, positively weighted markers.
+        """
         ref = self.reference_of(markers)
         centroid = ref.mean(axis=0)
         p = ref - centroid
@@ -141,5 +219,13 @@ class SVDEstimator(PoseEstimator):
 
 @segpose.hookimpl
 def segpose_register_estimators(register):  # type: ignore[no-untyped-def]
-    """Register :class:`SVDEstimator`."""
+    """Register :class:`SVDEstimator`.
+
+    Parameters
+    ----------
+    register : callable
+        The registry's callback ``register(cls)`` for
+        :class:`segpose.base.PoseEstimator` subclasses; called once, with
+        :class:`SVDEstimator`.
+    """
     register(SVDEstimator)

@@ -25,7 +25,7 @@ def _is_number(v: Any) -> TypeGuard[float]:
 
 
 def double_pass_design_cutoff(cutoff_hz: float, order: int, rate: float) -> float:
-    """Design cutoff whose forward–backward (zero-lag) response is −3 dB at ``cutoff_hz``.
+    """Return the design cutoff whose zero-lag (double-pass) response is −3 dB at ``cutoff_hz``.
 
     Run twice, a Butterworth filter of order N designed at f_d has
     ``|H(f)|² = 1 / (1 + (tan(πf/fs) / tan(πf_d/fs))^(2N))``; it is −3 dB (``|H|² = 1/√2``)
@@ -33,6 +33,21 @@ def double_pass_design_cutoff(cutoff_hz: float, order: int, rate: float) -> floa
     ``C = (√2 − 1)^(1/(2N))``. For N = 2, C = 0.802: Winter's correction ``f_d = fc / 0.802``,
     which this equals at frequencies well below Nyquist (the tangent is the digital,
     bilinear-exact form).
+
+    Parameters
+    ----------
+    cutoff_hz : float, Hz
+        The wanted −3 dB frequency of the zero-lag result, below ``rate / 2``.
+    order : int
+        Order N of the designed filter (of each pass).
+    rate : float, Hz
+        Sampling rate.
+
+    Returns
+    -------
+    float
+        The design cutoff ``f_d`` in Hz of each pass (above ``cutoff_hz``; it may
+        reach or pass the Nyquist frequency for a high ``cutoff_hz``).
     """
     C = (math.sqrt(2.0) - 1.0) ** (1.0 / (2 * order))
     return rate / math.pi * math.atan(math.tan(math.pi * cutoff_hz / rate) / C)
@@ -49,19 +64,19 @@ class ButterworthPrefilter(Prefilter):
 
     Parameters
     ----------
-    cutoff_hz : float or "residual"
+    cutoff_hz : float or "residual", default 6.0
         Cutoff frequency in Hz: the design cutoff of each pass (where the zero-lag result is
         −6 dB), or, with ``correct_double_pass=True``, the −3 dB frequency of the zero-lag
         result. ``"residual"``: chosen per trial by Winter's residual analysis
         (:func:`._cutoff.residual_cutoff`), then used as a numeric cutoff would be.
-    order : int
+    order : int, default 2
         Order N of the designed filter (scipy's ``N``), 1 … 10. Run forward and backward,
         the result has zero phase and the magnitude of an order-2N filter (``|H|²``):
         a "4th-order zero-lag Butterworth" in the biomechanics literature is ``order=2``.
-    correct_double_pass : bool
+    correct_double_pass : bool, default False
         Move the design cutoff so that the double pass is −3 dB at ``cutoff_hz``
         (Winter's ``fc / 0.802`` for N = 2; see :func:`double_pass_design_cutoff`).
-    short_segments : {"raw", "nan"}
+    short_segments : {"raw", "nan"}, default "raw"
         Gap-free stretches too short for sosfiltfilt's padding (≤ ``3 (2 n_sections + 1)``
         frames, 15 for order 2) are returned unfiltered ("raw") or as NaN ("nan").
 
@@ -100,7 +115,16 @@ class ButterworthPrefilter(Prefilter):
         return ParameterError(self.name, parameter, message)
 
     def validate(self) -> None:
-        """Check the parameters (the cutoff against Nyquist is checked in :meth:`apply`)."""
+        """Check the parameters (the cutoff against Nyquist is checked in :meth:`apply`).
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            If ``cutoff_hz`` is neither a positive finite number nor
+            ``"residual"``, ``order`` is not an integer 1 … :data:`MAX_ORDER`,
+            ``correct_double_pass`` is not a bool, or ``short_segments`` is not
+            ``"raw"`` or ``"nan"``.
+        """
         c = self.cutoff_hz
         if c != "residual" and not (_is_number(c) and math.isfinite(c) and c > 0):
             raise self._err(
@@ -121,7 +145,29 @@ class ButterworthPrefilter(Prefilter):
             )
 
     def sos(self, cutoff_hz: float, rate: float) -> NDArray[np.float64]:
-        """Second-order sections of one pass for a requested ``cutoff_hz`` at ``rate``."""
+        """Return the second-order sections of one pass for a requested ``cutoff_hz`` at ``rate``.
+
+        Parameters
+        ----------
+        cutoff_hz : float, Hz
+            The requested cutoff (a number, not ``"residual"``); with
+            ``correct_double_pass`` the design cutoff is moved as in
+            :func:`double_pass_design_cutoff`.
+        rate : float, Hz
+            Sampling rate of the data to filter.
+
+        Returns
+        -------
+        ndarray, shape (n_sections, 6)
+            The low-pass design in scipy's ``sos`` format (``n_sections`` =
+            ``ceil(order / 2)``), a fresh copy the caller may modify.
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            If ``cutoff_hz``, or the corrected design cutoff, is not below the
+            Nyquist frequency ``rate / 2``.
+        """
         if cutoff_hz >= rate / 2:
             raise self._err(
                 "cutoff_hz", f"{cutoff_hz:g} Hz is not below the Nyquist frequency {rate / 2:g} Hz"
@@ -140,7 +186,24 @@ class ButterworthPrefilter(Prefilter):
         return _butter_sos(int(self.order), float(fd), float(rate)).copy()
 
     def cutoff_for(self, markers: MarkerTrajectories) -> float:
-        """The cutoff (Hz) used on ``markers`` (the residual analysis result if so configured)."""
+        """Return the cutoff used on ``markers`` (the residual analysis result if so configured).
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The trajectories to be filtered (only read by the residual analysis).
+
+        Returns
+        -------
+        float
+            The cutoff in Hz: ``cutoff_hz`` itself, or the frequency Winter's
+            residual analysis picks for ``markers`` when ``cutoff_hz="residual"``.
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            If a parameter is invalid (see :meth:`validate`).
+        """
         self.validate()
         if self.cutoff_hz == "residual":
             return _cutoff.residual_cutoff(markers, lambda fc: self._filter(markers, fc))
@@ -174,7 +237,27 @@ class ButterworthPrefilter(Prefilter):
         return out
 
     def apply(self, markers: MarkerTrajectories) -> MarkerTrajectories:
-        """Filtered positions; NaN where the input is missing; the input is not modified."""
+        """Apply the zero-lag low-pass to ``markers`` (the input is not modified).
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The trajectories to filter, NaN where a marker is missing.
+
+        Returns
+        -------
+        MarkerTrajectories
+            The filtered positions, same markers, frames, rate and units. A
+            missing sample (any coordinate NaN) is NaN in all three coordinates;
+            a gap-free stretch too short to filter is left raw or set to NaN as
+            ``short_segments`` says.
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            If a parameter is invalid, or the cutoff is not below the Nyquist
+            frequency of ``markers.rate``.
+        """
         return markers.with_positions(self._filter(markers, self.cutoff_for(markers)))
 
 
@@ -192,5 +275,13 @@ def _padlen(sos: NDArray[np.float64]) -> int:
 
 @segpose.hookimpl
 def segpose_register_prefilters(register):  # type: ignore[no-untyped-def]
-    """Register :class:`ButterworthPrefilter`."""
+    """Register :class:`ButterworthPrefilter`.
+
+    Parameters
+    ----------
+    register : callable
+        The registry's callback ``register(cls)`` for
+        :class:`segpose.base.Prefilter` subclasses; called once, with
+        :class:`ButterworthPrefilter`.
+    """
     register(ButterworthPrefilter)

@@ -44,31 +44,35 @@ class KalmanPrefilter(Prefilter):
 
     Parameters
     ----------
-    order : int
+    order : int, default 2
         N, the number of derivatives in the state, 1 … 4 (the paper: 2).
-    measurement_std : float or None
-        Measurement noise standard deviation, in the trial's units. None (default): 0.15 mm
-        (Vicon's figure), converted to the trial's units.
-    sigma2 : float, "auto" or None
+    measurement_std : float or None, in the trial's units, default None
+        Measurement noise standard deviation. None: 0.15 mm (Vicon's figure), converted
+        to the trial's units.
+    sigma2 : float, "auto" or None, default None
         Spectral density of the white (N+1)-th derivative, in units²/s^(2N+1) of the trial.
         ``"auto"``: as ``equivalent_cutoff_hz`` set to the cutoff that Winter's harmonic
         analysis finds on the whole trial (:func:`._cutoff.harmonic_cutoff`, capped at
         0.4 × rate). The cutoff then depends on every marker, so in this mode a gap in one
         marker can change the others' output (``channel_independent`` describes the other
         modes).
-    cutoff_hz, upper_bound_db : float or None
-        ω̄ (Hz) and M (dB) of eq. 7, given together (the paper: 20 Hz and 80 dB); see
+    cutoff_hz, upper_bound_db : float or None, default None
+        Eq. 7's ω̄ (Hz) and M (dB), given together (the paper: 20 Hz and 80 dB); see
         :func:`._taylor.sigma2_eq7` for the reading of eq. 7's units.
-    equivalent_cutoff_hz : float or None
-        σ² chosen so that the magnitude response of a steady-state estimator is −3 dB
-        (1/√2) at this frequency, in Hz; which estimator is set by ``cutoff_reference``
+    equivalent_cutoff_hz : float or None, Hz, default None
+        Set σ² so that the magnitude response of a steady-state estimator is −3 dB
+        (1/√2) at this frequency; which estimator is set by ``cutoff_reference``
         (default: the one that is run). The causal filter's response rises above 1 before
         it falls (+3.6 dB near 2.3 Hz for N = 2 and a 6 Hz setting): the −3 dB point is the
         first fall below 1/√2, above that peak.
-    smoother : bool
+    smoother : bool, default False
         False: causal forward filter (the paper). True: fixed-interval Rauch–Tung–Striebel
         smoother (zero lag).
-    cutoff_reference : {"run", "filter", "smoother"}
+    max_gap_s : float, s, default 0.1
+        Missing samples are predicted (not updated) through gaps of at most this duration
+        (number of missing frames / rate); longer gaps stay NaN and the filter restarts after
+        them. ``math.inf``: predict through every gap. 0: never fill.
+    cutoff_reference : {"run", "filter", "smoother"}, default "run"
         Whose steady-state response ``equivalent_cutoff_hz`` (and ``sigma2="auto"``) refers
         to. ``"run"`` (default): the estimator actually run — the causal filter when
         ``smoother=False``, the RTS smoother when ``smoother=True``. ``"filter"`` /
@@ -76,10 +80,6 @@ class KalmanPrefilter(Prefilter):
         the causal filter with the σ² of a zero-lag 6 Hz smoother (which the causal filter
         passes up to ≈ 17 Hz, with a +2.8 dB peak, for N = 2). Ignored by the other ways of
         setting σ².
-    max_gap_s : float
-        Missing samples are predicted (not updated) through gaps of at most this duration
-        (number of missing frames / rate); longer gaps stay NaN and the filter restarts after
-        them. ``math.inf``: predict through every gap. 0: never fill.
 
     Notes
     -----
@@ -135,7 +135,17 @@ class KalmanPrefilter(Prefilter):
         return ParameterError(self.name, parameter, message)
 
     def validate(self) -> None:
-        """Check every parameter; conflicting ways of setting σ² are an error naming them."""
+        """Check every parameter; conflicting ways of setting σ² are an error naming them.
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            Naming the first invalid parameter: ``order`` not an integer 1 … 4; a
+            non-positive ``measurement_std``, ``cutoff_hz``, ``equivalent_cutoff_hz``
+            or ``sigma2``; ``cutoff_hz`` without ``upper_bound_db`` or the reverse;
+            more than one way of setting σ²; a non-bool ``smoother``; an unknown
+            ``cutoff_reference``; or a negative ``max_gap_s``.
+        """
         if not isinstance(self.order, int | np.integer) or isinstance(self.order, bool):
             raise self._err("order", f"must be an integer 1 … 4, got {self.order!r}")
         if not 1 <= int(self.order) <= 4:
@@ -191,7 +201,19 @@ class KalmanPrefilter(Prefilter):
         return self.measurement_std is None and not _is_number(self.sigma2)
 
     def measurement_std_for(self, markers: MarkerTrajectories) -> float:
-        """The measurement noise std in the units of ``markers``."""
+        """Return the measurement noise standard deviation in the units of ``markers``.
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The trajectories to be filtered (only their units are read).
+
+        Returns
+        -------
+        float
+            ``measurement_std`` as given (already in the trial's units), or
+            :data:`DEFAULT_MEASUREMENT_STD_MM` converted to ``markers.units``.
+        """
         if self.measurement_std is not None:
             return float(self.measurement_std)
         return DEFAULT_MEASUREMENT_STD_MM * unit_scale("mm", markers.units)
@@ -203,7 +225,28 @@ class KalmanPrefilter(Prefilter):
             )
 
     def noise_ratio(self, markers: MarkerTrajectories) -> float:
-        """The dimensionless ``lam = σ² t_s^(2N+1) / R`` the filter uses on ``markers``."""
+        """Return the dimensionless ``lam = σ² t_s^(2N+1) / R`` the filter uses on ``markers``.
+
+        ``t_s`` is the sampling interval and ``R`` the measurement variance.
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The trajectories to be filtered (their rate and units; with
+            ``sigma2="auto"`` their data too, for the harmonic analysis).
+
+        Returns
+        -------
+        float
+            The ratio of process to measurement noise per sample, from whichever
+            way of setting σ² is configured.
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            If a parameter is invalid (see :meth:`validate`), or ``cutoff_hz`` or
+            the equivalent cutoff is not below the Nyquist frequency.
+        """
         self.validate()
         N, dt = int(self.order), 1.0 / markers.rate
         R = self.measurement_std_for(markers) ** 2
@@ -231,20 +274,47 @@ class KalmanPrefilter(Prefilter):
         return self.cutoff_reference == "smoother"
 
     def sigma2_for(self, markers: MarkerTrajectories) -> float:
-        """σ² (units²/s^(2N+1) of ``markers``) the filter uses on ``markers``."""
+        """Return the spectral density σ² the filter uses on ``markers``.
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The trajectories to be filtered.
+
+        Returns
+        -------
+        float
+            The σ² of the white (N+1)-th derivative, in units²/s^(2N+1) of
+            ``markers``: :meth:`noise_ratio` × ``R / t_s^(2N+1)``.
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            As :meth:`noise_ratio`.
+        """
         N, dt = int(self.order), 1.0 / markers.rate
         R = self.measurement_std_for(markers) ** 2
         return self.noise_ratio(markers) * R / dt ** (2 * N + 1)
 
     # -------------------------------------------------------------- filtering
     def filter_states(self, markers: MarkerTrajectories) -> NDArray[np.float64]:
-        """Filtered (or smoothed) states: position and derivatives of every coordinate.
+        """Return the filtered (or smoothed) states: position and derivatives of every coordinate.
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The trajectories to filter, NaN where a marker is missing.
 
         Returns
         -------
         ndarray, shape (T, n, 3, order + 1)
             ``[..., d]`` is the d-th time derivative in units/s^d (``[..., 0]`` the position
             returned by :meth:`apply`); NaN where the marker is not estimated.
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            As :meth:`noise_ratio`.
         """
         lam = self.noise_ratio(markers)
         N = int(self.order)
@@ -273,10 +343,27 @@ class KalmanPrefilter(Prefilter):
         return out
 
     def apply(self, markers: MarkerTrajectories) -> MarkerTrajectories:
-        """Filtered (or smoothed) positions; the input is not modified.
+        """Filter (or smooth) the positions of ``markers``; the input is not modified.
 
         Same numbers as ``filter_states(markers)[..., 0]`` (to rounding), computed by the
         position-only fast path of :mod:`._kalman_fast`.
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The trajectories to filter, NaN where a marker is missing.
+
+        Returns
+        -------
+        MarkerTrajectories
+            The estimated positions, same markers, frames, rate and units. Gaps of
+            at most ``max_gap_s`` are predicted; frames before a marker's first
+            measurement and longer gaps stay NaN.
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            As :meth:`noise_ratio`.
         """
         lam = self.noise_ratio(markers)
         N = int(self.order)
@@ -376,5 +463,13 @@ def _segments(measured: NDArray[np.bool_], max_gap: int) -> list[tuple[int, int]
 
 @segpose.hookimpl
 def segpose_register_prefilters(register):  # type: ignore[no-untyped-def]
-    """Register :class:`KalmanPrefilter`."""
+    """Register :class:`KalmanPrefilter`.
+
+    Parameters
+    ----------
+    register : callable
+        The registry's callback ``register(cls)`` for
+        :class:`segpose.base.Prefilter` subclasses; called once, with
+        :class:`KalmanPrefilter`.
+    """
     register(KalmanPrefilter)

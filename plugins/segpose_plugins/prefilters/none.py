@@ -15,11 +15,31 @@ class NoPrefilter(Prefilter):
         pass
 
     def apply(self, markers: MarkerTrajectories) -> MarkerTrajectories:
-        """Return a copy of ``markers``."""
+        """Return a copy of ``markers``.
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The trajectories to pass through.
+
+        Returns
+        -------
+        MarkerTrajectories
+            A new object with a copy of the positions (NaN gaps untouched) and
+            the same names, rate, units, start and source.
+        """
         return markers.with_positions(markers.positions.copy())
 
 
 @segpose.hookimpl
 def segpose_register_prefilters(register):  # type: ignore[no-untyped-def]
-    """Register :class:`NoPrefilter`."""
+    """Register :class:`NoPrefilter`.
+
+    Parameters
+    ----------
+    register : callable
+        The registry's callback ``register(cls)`` for
+        :class:`segpose.base.Prefilter` subclasses; called once, with
+        :class:`NoPrefilter`.
+    """
     register(NoPrefilter)

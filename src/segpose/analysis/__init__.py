@@ -37,6 +37,7 @@ from .measures import (
     hf_power_ratio,
     lag_correlation,
     lag_seconds,
+    relative_amplitude_error,
 )
 from .pose import pose_errors
 from .sampling import dominant_frequency, fill_gaps, sampling_interval
@@ -78,6 +79,7 @@ __all__ = [
     "pool_trials",
     "pose_errors",
     "refine_extrema",
+    "relative_amplitude_error",
     "sampling_interval",
     "wilcoxon_test",
 ]

@@ -6,8 +6,10 @@ eq. 8 turns consecutive apex times into an instantaneous frequency. Everything
 here works on whole arrays of apexes at once (no per-apex Python loop), so that
 a comparison of thousands of cells stays cheap.
 
-Conventions
------------
+Notes
+-----
+Conventions:
+
 * A signal is a 1-D float array sampled uniformly (``dt`` seconds), NaN where missing.
 * An apex set is sorted by time and mixes both kinds; ``is_max`` tells which.
 """
@@ -38,7 +40,7 @@ BoolArray = NDArray[np.bool_]
 class ApexSet:
     """The refined apexes of one signal, both kinds, sorted by time.
 
-    Attributes
+    Parameters
     ----------
     t_s : ndarray (m,)
         Refined apex times in seconds (time of the spline's extremum).
@@ -59,7 +61,18 @@ class ApexSet:
     f_hz: FloatArray
 
     def of_kind(self, kind: str) -> ApexSet:
-        """The apexes of one kind (``"max"`` or ``"min"``), in time order."""
+        """Return the apexes of one kind, in time order.
+
+        Parameters
+        ----------
+        kind : {"max", "min"}
+            Which apexes to keep: ``"max"`` the maxima; any other value the minima.
+
+        Returns
+        -------
+        ApexSet
+            A new set holding only the apexes of that kind (fields filtered alike).
+        """
         keep = self.is_max if kind == "max" else ~self.is_max
         return ApexSet(
             self.t_s[keep],
@@ -70,7 +83,15 @@ class ApexSet:
         )
 
     def to_frame(self) -> pd.DataFrame:
-        """Columns kind, k (0-based rank within its kind), t_s, theta_deg, f_hz."""
+        """Return the apexes as a table, one row per apex in time order.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``kind`` ("max" or "min"), ``k`` (0-based rank within its kind),
+            ``t_s`` (s), ``theta_deg`` (the signal's unit) and ``f_hz`` (eq. 8, Hz,
+            NaN where undefined).
+        """
         k = np.empty(self.t_s.size, dtype=np.intp)
         for flag in (True, False):
             sel = self.is_max == flag
@@ -87,7 +108,13 @@ class ApexSet:
 
 
 def empty_apex_set() -> ApexSet:
-    """An :class:`ApexSet` with no apex."""
+    """Return an :class:`ApexSet` with no apex.
+
+    Returns
+    -------
+    ApexSet
+        A set whose five arrays all have length 0 (float, int and bool dtypes).
+    """
     f = np.empty(0)
     return ApexSet(f, f.copy(), np.empty(0, dtype=np.intp), np.empty(0, dtype=bool), f.copy())
 
@@ -186,7 +213,9 @@ def detect_apexes(
     min_prominence: float = 0.25,
     periods: str = "centred",
 ) -> ApexSet:
-    """Refined maxima and minima of ``signal``, spurious bumps rejected, with eq. 8 frequency.
+    """Detect the refined maxima and minima of ``signal``, with eq. 8 frequency.
+
+    Spurious bumps are rejected by the spacing and prominence rules below.
 
     Parameters
     ----------
@@ -197,20 +226,32 @@ def detect_apexes(
     period_s : float
         Dominant period of the oscillation (s); the rejection rules scale with it.
         NaN gives no apex.
-    half_window : int
-        Samples each side of a discrete extremum used by the spline (default 3: 7 samples).
-    min_spacing : float
+    half_window : int, default 3
+        Samples each side of a discrete extremum used by the spline (3: 7 samples;
+        at least 2).
+    min_spacing : float, default 0.5
         Minimum spacing between two apexes of the same kind, as a fraction of
         ``period_s``: of two closer extrema only the higher maximum (lower minimum) stays.
-    min_prominence : float
+    min_prominence : float, default 0.25
         Minimum prominence of an apex (scipy's, within ±1 period), as a fraction of the
         signal's peak-to-peak range over the period centred on it.
-    periods : {"centred", "consecutive"}
+    periods : {"centred", "consecutive"}, default "centred"
         Reading of eq. 8, see :func:`instantaneous_frequency`.
 
     Returns
     -------
     ApexSet
+        The surviving apexes, both kinds, sorted by refined time; only apexes whose
+        whole refinement window is real samples (no filled gap, not too near an end)
+        are kept. Empty if ``period_s`` is NaN or not positive, or if fewer than
+        ``2 * half_window + 1`` samples are finite.
+
+    Raises
+    ------
+    DataError
+        If ``signal`` and ``time_s`` differ in shape, or the times are not uniform.
+    ParameterError
+        If ``half_window`` is less than 2.
     """
     x = np.asarray(signal, dtype=np.float64)
     t = np.asarray(time_s, dtype=np.float64)
@@ -303,12 +344,21 @@ def instantaneous_frequency(
 
 
 def pair_nearest(t_ref: FloatArray, t_other: FloatArray, tolerance: float) -> IntArray:
-    """One-to-one pairing of sorted times: mutual nearest neighbours within ``tolerance``.
+    """Pair sorted times one-to-one: mutual nearest neighbours within ``tolerance``.
 
     Reference apex i is paired with other apex j when j is the other apex nearest to
     i, i is the reference apex nearest to j, and ``|t_other[j] - t_ref[i]| <= tolerance``.
     Mutual nearness makes the pairing one-to-one without any shift: a missing or
     spurious apex leaves its neighbours' pairs untouched.
+
+    Parameters
+    ----------
+    t_ref : ndarray, shape (m,)
+        Reference apex times in seconds (e.g. the truth's), sorted.
+    t_other : ndarray, shape (k,)
+        The other apex times in seconds (e.g. the estimate's), sorted.
+    tolerance : float, s
+        Largest time difference of a pair.
 
     Returns
     -------
@@ -345,7 +395,7 @@ def find_apexes(
     min_spacing: float = 0.5,
     min_prominence: float = 0.25,
 ) -> pd.DataFrame:
-    """The refined apexes of one angle series as a table.
+    """Find the refined apexes of one angle series and return them as a table.
 
     Parameters
     ----------
@@ -353,8 +403,19 @@ def find_apexes(
         Uniform times (s) and the angle (deg), NaN where missing.
     dominant_hz : float, optional
         Dominant frequency (Hz); default: :func:`dominant_frequency` of the signal.
-    periods, half_window, min_spacing, min_prominence
-        As in :func:`detect_apexes`.
+        Its inverse is the period the rejection rules scale with (no apex if it is
+        not positive).
+    periods : {"centred", "consecutive"}, default "centred"
+        Reading of eq. 8, as in :func:`detect_apexes`.
+    half_window : int, default 3
+        Samples each side of a discrete extremum used by the spline, as in
+        :func:`detect_apexes`.
+    min_spacing : float, default 0.5
+        Minimum spacing of two same-kind apexes, as a fraction of the period, as in
+        :func:`detect_apexes`.
+    min_prominence : float, default 0.25
+        Minimum prominence, as a fraction of the local peak-to-peak range, as in
+        :func:`detect_apexes`.
 
     Returns
     -------

@@ -1,4 +1,4 @@
-"""compare_angle: every per-signal measure of Senesh & Wolf (2009) in one call.
+"""Every per-signal measure of Senesh & Wolf (2009) in one call: :func:`compare_angle`.
 
 The truth fixes the time scale: its dominant period (spectral peak) sets the
 spurious-bump rejection of both signals, the pairing tolerance and the lag search
@@ -49,10 +49,10 @@ APEX_COLUMNS = (
 class AngleComparison:
     """The result of :func:`compare_angle`.
 
-    Attributes
+    Parameters
     ----------
     summary : dict of str to float
-        rms_deg, max_err_deg, smoothness_deg (RMS second difference of the error),
+        Keys rms_deg, max_err_deg, smoothness_deg (RMS second difference of the error),
         lag_ms (> 0: estimate late), e_pct_max_mean / e_pct_min_mean (mean eq. 9 E% over
         paired maxima / minima), s_max_hz / s_min_hz (eq. 10 dispersion), n_max / n_min
         (pairs with both frequencies, the n of eq. 10), hf_power_ratio, and also
@@ -76,7 +76,22 @@ class AngleComparison:
         return self.est_apex_set.to_frame()
 
     def backbone(self, which: str = "true") -> pd.DataFrame:
-        """Frequency backbone (|θ| against eq. 8 frequency) of the true or estimated apexes."""
+        """Return the frequency backbone (|θ| against eq. 8 frequency) of the apexes.
+
+        Parameters
+        ----------
+        which : {"true", "est"}, default "true"
+            Whether to use the true apexes or their estimated partners (columns
+            ``theta_true_deg``/``f_true_hz`` or ``theta_est_deg``/``f_est_hz`` of
+            :attr:`apexes`).
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``kind``, ``k``, ``amplitude_deg`` (|θ| at the apex, deg) and
+            ``frequency_hz`` (eq. 8, Hz), one row per true apex whose amplitude and
+            frequency are both defined (see :func:`segpose.analysis.backbone`).
+        """
         return backbone(self.apexes, which=which)
 
 
@@ -111,27 +126,29 @@ def compare_angle(
         Uniform sample times in seconds.
     true_deg, est_deg : array_like (T,)
         True and estimated angle in degrees, NaN where missing.
-    periods : {"centred", "consecutive"}
+    periods : {"centred", "consecutive"}, default "centred"
         Reading of eq. 8 (see :func:`segpose.analysis.apexes.instantaneous_frequency`).
     dominant_hz : float, optional
         Dominant frequency of the truth (Hz); default: its spectral peak.
-    half_window : int
-        Samples each side of a discrete apex for the cubic spline (default 3: 7 samples).
-    min_spacing : float
-        Minimum spacing of same-kind apexes, fraction of the dominant period (default 0.5).
-    min_prominence : float
-        Minimum apex prominence, fraction of the local peak-to-peak range (default 0.25).
-    pair_tolerance : float
+    half_window : int, default 3
+        Samples each side of a discrete apex for the cubic spline (3: 7 samples; >= 2).
+    min_spacing : float, default 0.5
+        Minimum spacing of same-kind apexes, fraction of the dominant period, in (0, 1].
+    min_prominence : float, default 0.25
+        Minimum apex prominence, fraction of the local peak-to-peak range, in [0, 1].
+    pair_tolerance : float, default 0.25
         Largest time between paired true and estimated apexes, fraction of the dominant
-        period (default 0.25).
-    max_lag : float
-        Lag search window ±max_lag dominant periods (default 0.5).
+        period, in (0, 0.5].
+    max_lag : float, default 0.5
+        Lag search window ±max_lag dominant periods, in (0, 10].
     hf_cutoff_hz : float, optional
         Cutoff of the high-frequency power; default: the truth's 99 % power band edge.
 
     Returns
     -------
     AngleComparison
+        The ``summary`` measures, the per-true-apex ``apexes`` table (columns
+        :data:`APEX_COLUMNS`) and the apex sets detected in both signals.
 
     Raises
     ------

@@ -22,8 +22,8 @@ from .sampling import fill_gaps
 FloatArray = NDArray[np.float64]
 
 
-def e_pct(theta_true: ArrayLike, theta_est: ArrayLike) -> FloatArray:
-    """Relative amplitude error of eq. 9, in percent, signed.
+def relative_amplitude_error(theta_true: ArrayLike, theta_est: ArrayLike) -> FloatArray:
+    """Compute the relative amplitude error of eq. 9, in percent, signed.
 
     E% = (|θ_m| - |θ_e|) / |θ_m| x 100 with θ_m the true apex angle and θ_e the
     estimated one. NaN where either is NaN or θ_m = 0 (no amplitude to compare).
@@ -45,12 +45,24 @@ def e_pct(theta_true: ArrayLike, theta_est: ArrayLike) -> FloatArray:
     return np.where(m > 0, out, np.nan)
 
 
+#: Short name of :func:`relative_amplitude_error`, as the paper writes it (E%, eq. 9).
+e_pct = relative_amplitude_error
+
+
 def dispersion(f_est: ArrayLike, f_true: ArrayLike) -> tuple[float, int]:
-    """Dispersion of eq. 10: s = sqrt(Σ (F_i - F̂_i)² / (n - 2)).
+    """Compute the dispersion of eq. 10: s = sqrt(Σ (F_i - F̂_i)² / (n - 2)).
 
     F_i are the estimated signal's instantaneous frequencies and F̂_i the truth's at
     the same (paired) apexes; pairs with a NaN on either side are left out and n
     counts the rest. The n - 2 degrees of freedom are the paper's.
+
+    Parameters
+    ----------
+    f_est : array_like, shape (m,), Hz
+        Eq. 8 frequencies of the estimated signal at the paired apexes (NaN where
+        undefined or unpaired).
+    f_true : array_like, shape (m,), Hz
+        Eq. 8 frequencies of the truth at the same apexes, in the same order.
 
     Returns
     -------
@@ -70,10 +82,17 @@ def dispersion(f_est: ArrayLike, f_true: ArrayLike) -> tuple[float, int]:
 
 
 def error_stats(true_deg: ArrayLike, est_deg: ArrayLike) -> dict[str, float]:
-    """RMS, maximum absolute and second-difference RMS of the error est - true.
+    """Compute the RMS, maximum absolute and second-difference RMS of the error est - true.
 
     Frames where either series is NaN are left out; the second difference uses
     only triples of consecutive frames that are all present.
+
+    Parameters
+    ----------
+    true_deg : array_like, shape (T,)
+        True angle, deg, NaN where missing.
+    est_deg : array_like, shape (T,)
+        Estimated angle on the same frames, deg, NaN where missing.
 
     Returns
     -------
@@ -101,16 +120,26 @@ def error_stats(true_deg: ArrayLike, est_deg: ArrayLike) -> dict[str, float]:
 def lag_correlation(
     true_deg: ArrayLike, est_deg: ArrayLike, max_lag: int
 ) -> tuple[NDArray[np.intp], FloatArray]:
-    """Pearson correlation of est[n + τ] with true[n] over the present pairs, |τ| <= max_lag.
+    """Compute the Pearson correlation of est[n + τ] with true[n] for |τ| <= max_lag.
 
-    Each lag's coefficient uses only the frames where both shifted series are present,
-    with their own means and variances (computed with FFTs of the series, their squares
-    and their masks), so gaps and the record's ends do not bias the peak.
+    Each lag's coefficient uses only the frames where both shifted series are present
+    (the present pairs), with their own means and variances (computed with FFTs of the
+    series, their squares and their masks), so gaps and the record's ends do not bias
+    the peak.
+
+    Parameters
+    ----------
+    true_deg : array_like, shape (T,)
+        True angle, deg, NaN where missing.
+    est_deg : array_like, shape (T,)
+        Estimated angle on the same uniform frames, deg, NaN where missing.
+    max_lag : int
+        Largest lag searched, in samples (>= 0).
 
     Returns
     -------
     lags : ndarray of int (2 max_lag + 1,)
-        τ in samples.
+        The lags τ in samples, from ``-max_lag`` to ``max_lag``.
     rho : ndarray (2 max_lag + 1,)
         Correlation coefficient per lag (NaN where undefined).
     """
@@ -143,11 +172,24 @@ def lag_correlation(
 
 
 def lag_seconds(true_deg: ArrayLike, est_deg: ArrayLike, dt: float, max_lag_s: float) -> float:
-    """Delay of the estimate behind the truth by cross-correlation, sub-sample refined.
+    """Compute the delay of the estimate behind the truth by cross-correlation.
 
     The lag is the τ maximising :func:`lag_correlation` within ±``max_lag_s``,
-    refined by the vertex of the parabola through the coefficients at τ-1, τ, τ+1.
-    Positive when the estimate is late (est(t) ≈ true(t - lag)).
+    refined to a fraction of a sample by the vertex of the parabola through the
+    coefficients at τ-1, τ, τ+1. Positive when the estimate is late
+    (est(t) ≈ true(t - lag)).
+
+    Parameters
+    ----------
+    true_deg : array_like, shape (T,)
+        True angle, deg, NaN where missing.
+    est_deg : array_like, shape (T,)
+        Estimated angle on the same frames, deg, NaN where missing.
+    dt : float, s
+        Sampling interval of both series.
+    max_lag_s : float, s
+        Half-width of the lag search window (rounded down to whole samples); NaN or
+        less than one sample gives NaN.
 
     Returns
     -------
@@ -180,7 +222,26 @@ def _spectrum(x: FloatArray) -> FloatArray:
 
 
 def band_edge_hz(true_deg: ArrayLike, dt: float, fraction: float = 0.99) -> float:
-    """Lowest frequency below which ``fraction`` of the truth's (de-meaned) power lies."""
+    """Return the lowest frequency below which ``fraction`` of the truth's power lies.
+
+    The power is the one-sided spectrum of the gap-filled, de-meaned, Hann-windowed
+    series, DC bin dropped.
+
+    Parameters
+    ----------
+    true_deg : array_like, shape (T,)
+        True angle, deg, NaN where missing (gaps are filled linearly).
+    dt : float, s
+        Sampling interval.
+    fraction : float, default 0.99
+        Fraction of the total power, in (0, 1].
+
+    Returns
+    -------
+    float
+        The band edge in Hz (a multiple of the frequency resolution 1 / (T dt));
+        NaN when fewer than 8 samples are finite or the series has no power.
+    """
     x = np.asarray(true_deg, dtype=np.float64)
     if np.isfinite(x).sum() < 8:
         return float("nan")
@@ -193,17 +254,30 @@ def band_edge_hz(true_deg: ArrayLike, dt: float, fraction: float = 0.99) -> floa
 
 
 def hf_power_ratio(true_deg: ArrayLike, est_deg: ArrayLike, dt: float, cutoff_hz: float) -> float:
-    """Power of the error above ``cutoff_hz`` over the truth's total power.
+    """Compute the power of the error above ``cutoff_hz`` over the truth's total power.
 
     Both series are gap-filled linearly, de-meaned and Hann-windowed over frames where
     both are present. The ratio is 0 for a perfect estimate and grows with the
     "noise with fluctuation" the paper sees in PCT-only estimates; a slow amplitude or
     offset error, inside the truth's band, leaves it near 0.
 
+    Parameters
+    ----------
+    true_deg : array_like, shape (T,)
+        True angle, deg, NaN where missing.
+    est_deg : array_like, shape (T,)
+        Estimated angle on the same frames, deg, NaN where missing.
+    dt : float, s
+        Sampling interval.
+    cutoff_hz : float, Hz
+        Frequencies strictly above it count as high-frequency error (e.g. the truth's
+        :func:`band_edge_hz`).
+
     Returns
     -------
     float
-        Dimensionless ratio; NaN when undefined.
+        Dimensionless ratio; NaN when fewer than 8 frames have both series, the
+        cutoff is not finite, or the truth has no power.
     """
     x = np.asarray(true_deg, dtype=np.float64)
     y = np.asarray(est_deg, dtype=np.float64)
@@ -219,7 +293,7 @@ def hf_power_ratio(true_deg: ArrayLike, est_deg: ArrayLike, dt: float, cutoff_hz
 
 
 def backbone(apexes: pd.DataFrame, *, which: str = "true") -> pd.DataFrame:
-    """The frequency backbone (section 3.1, Fig. 2): apex amplitude against eq. 8 frequency.
+    """Return the frequency backbone (section 3.1, Fig. 2): apex amplitude against frequency.
 
     Parameters
     ----------

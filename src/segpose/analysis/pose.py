@@ -11,7 +11,7 @@ from ..geometry import rotation_distance
 
 
 def pose_errors(true: PoseSeries, est: PoseSeries) -> pd.DataFrame:
-    """Orientation and position error of an estimated bone pose, frame by frame.
+    """Compute the orientation and position error of an estimated bone pose, frame by frame.
 
     Parameters
     ----------

@@ -12,7 +12,17 @@ FloatArray = NDArray[np.float64]
 
 
 def sampling_interval(time_s: ArrayLike) -> float:
-    """The constant sampling interval of ``time_s`` in seconds.
+    """Return the constant sampling interval of ``time_s`` in seconds.
+
+    Parameters
+    ----------
+    time_s : array_like, shape (T,)
+        Sample times in seconds, at least 2, finite and uniformly increasing.
+
+    Returns
+    -------
+    float
+        The interval in seconds (the median step; every step is within 1e-6 of it).
 
     Raises
     ------
@@ -37,7 +47,20 @@ def sampling_interval(time_s: ArrayLike) -> float:
 
 
 def fill_gaps(x: FloatArray) -> FloatArray:
-    """``x`` with NaN replaced by linear interpolation (edges held), for detection only."""
+    """Replace the NaN of ``x`` by linear interpolation (edges held), for detection only.
+
+    Parameters
+    ----------
+    x : ndarray, shape (T,)
+        A uniformly sampled series, NaN where missing; it is not modified.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        The series with each gap interpolated linearly between its neighbours and
+        leading/trailing gaps held at the nearest present value; ``x`` itself when it
+        has no NaN or no finite value at all.
+    """
     ok = np.isfinite(x)
     if ok.all() or not ok.any():
         return x
@@ -46,16 +69,24 @@ def fill_gaps(x: FloatArray) -> FloatArray:
 
 
 def dominant_frequency(signal: ArrayLike, dt: float) -> float:
-    """Frequency (Hz) of the highest peak of the signal's amplitude spectrum.
+    """Return the frequency (Hz) of the highest peak of the signal's amplitude spectrum.
 
     The signal (gaps filled linearly) is detrended, Hann-windowed and zero-padded
     eightfold; the peak is searched at frequencies of at least one cycle per record
     and refined by a parabola through the log-magnitudes of the three bins around it.
 
+    Parameters
+    ----------
+    signal : array_like, shape (T,)
+        The series (any unit), uniformly sampled, NaN where missing.
+    dt : float, s
+        Sampling interval.
+
     Returns
     -------
     float
-        NaN when the signal has fewer than 8 finite samples or no variation.
+        The dominant frequency in Hz; NaN when the signal has fewer than 8 finite
+        samples or no variation.
     """
     x = np.asarray(signal, dtype=np.float64)
     ok = np.isfinite(x)

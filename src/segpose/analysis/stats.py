@@ -49,23 +49,28 @@ def _pairs(owner: str, e_a: ArrayLike, e_b: ArrayLike) -> NDArray[np.float64]:
 def f_test_dispersion(
     s_a: float, n_a: float, s_b: float, n_b: float, *, confidence: float = 0.99
 ) -> dict[str, float | bool]:
-    """F-test of two dispersions (eq. 10): is s_a larger than s_b?
+    """Test whether dispersion s_a is larger than s_b: the F-test of two eq. 10 dispersions.
 
     F = s_a² / s_b² with (n_a - 2, n_b - 2) degrees of freedom, the n - 2 of eq. 10.
 
     Parameters
     ----------
-    s_a, s_b : float
-        Dispersions (eq. 10) of methods A and B, same unit (Hz).
-    n_a, n_b : float
-        The n of eq. 10 behind each (paired apexes with a frequency).
-    confidence : float
-        Confidence of the critical value (the paper: 0.99, F_crit = 2.62).
+    s_a : float, Hz
+        Dispersion (eq. 10) of method A (not negative).
+    n_a : float
+        The n of eq. 10 behind ``s_a`` (paired apexes with a frequency).
+    s_b : float, Hz
+        Dispersion (eq. 10) of method B, same unit as ``s_a`` (not negative).
+    n_b : float
+        The n of eq. 10 behind ``s_b``.
+    confidence : float, default 0.99
+        Confidence of the critical value, strictly between 0 and 1 (the paper: 0.99,
+        F_crit = 2.62).
 
     Returns
     -------
     dict
-        statistic, df1, df2, p (two-sided: 2 min(P(F >= f), P(F <= f)), at most 1),
+        Keys statistic, df1, df2, p (two-sided: 2 min(P(F >= f), P(F <= f)), at most 1),
         p_one_sided (H1: s_a > s_b, P(F >= f)), critical (upper ``confidence`` quantile
         of F(df1, df2)), significant (statistic > critical). NaN (and significant False)
         when a dispersion is NaN or a df is < 1; F = inf when only s_b is 0.
@@ -105,10 +110,17 @@ def pool_dispersions(s: ArrayLike, n: ArrayLike) -> tuple[float, float]:
     s² = Σ (n_i - 2) s_i² / Σ (n_i - 2) = Σ_all (F - F̂)² / Σ (n_i - 2): each trial keeps its
     own n - 2 degrees of freedom. Trials with a NaN dispersion or n_i <= 2 are left out.
 
+    Parameters
+    ----------
+    s : array_like, shape (k,), Hz
+        The eq. 10 dispersion of each of ``k`` trials.
+    n : array_like, shape (k,)
+        The n of eq. 10 behind each dispersion, in the same order.
+
     Returns
     -------
     s_pooled : float
-        NaN when no trial is usable.
+        The pooled dispersion, in the unit of ``s`` (Hz); NaN when no trial is usable.
     n_equivalent : float
         Σ (n_i - 2) + 2, so that ``f_test_dispersion(s_pooled, n_equivalent, ...)`` uses
         df = Σ (n_i - 2).
@@ -125,14 +137,23 @@ def pool_dispersions(s: ArrayLike, n: ArrayLike) -> tuple[float, float]:
 
 
 def paired_t_test(e_a: ArrayLike, e_b: ArrayLike, *, confidence: float = 0.95) -> dict[str, float]:
-    """Two-sided paired t-test of d = e_a - e_b (section 3.3: E%_Kalman - E%_lowpass).
+    """Run the two-sided paired t-test of d = e_a - e_b (section 3.3: E%_Kalman - E%_lowpass).
 
     Pairs with a NaN on either side are dropped.
+
+    Parameters
+    ----------
+    e_a : array_like
+        Values of method A (e.g. E% of eq. 9 per apex), flattened.
+    e_b : array_like
+        Values of method B on the same apexes, same size as ``e_a``.
+    confidence : float, default 0.95
+        Confidence of the interval of the mean difference, strictly between 0 and 1.
 
     Returns
     -------
     dict
-        statistic (t = mean(d) / (sd(d) / sqrt(n))), df (n - 1), p (two-sided),
+        Keys statistic (t = mean(d) / (sd(d) / sqrt(n))), df (n - 1), p (two-sided),
         mean_diff (mean of d), ci_low, ci_high (t-based ``confidence`` interval of the
         mean difference), effect (Cohen's d_z = mean(d) / sd(d)), n. NaN where n < 2;
         t = ±inf when every difference is the same non-zero value.
@@ -175,16 +196,23 @@ def paired_t_test(e_a: ArrayLike, e_b: ArrayLike, *, confidence: float = 0.95) -
 
 
 def wilcoxon_test(e_a: ArrayLike, e_b: ArrayLike) -> dict[str, float]:
-    """Wilcoxon signed-rank test of d = e_a - e_b (two-sided), a non-parametric paired test.
+    """Run the Wilcoxon signed-rank test of d = e_a - e_b (two-sided), a non-parametric paired test.
 
     Pairs with a NaN are dropped; zero differences are discarded (Wilcoxon's rule, scipy's
     ``zero_method="wilcox"``). The p-value is scipy's (``method="auto"``: the exact null
     distribution for n <= 50 without zeros or ties, else the normal approximation).
 
+    Parameters
+    ----------
+    e_a : array_like
+        Values of method A (e.g. E% of eq. 9 per apex), flattened.
+    e_b : array_like
+        Values of method B on the same apexes, same size as ``e_a``.
+
     Returns
     -------
     dict
-        statistic (min(R+, R-), scipy's two-sided statistic), p, n (pairs without NaN),
+        Keys statistic (min(R+, R-), scipy's two-sided statistic), p, n (pairs without NaN),
         n_nonzero, effect (matched-pairs rank-biserial r = (R+ - R-) / (R+ + R-), in
         [-1, 1], > 0 when e_a tends to exceed e_b). NaN when no difference is non-zero.
     """
@@ -214,7 +242,7 @@ def correct_pvalues(p: ArrayLike, method: str) -> NDArray[np.float64]:
     Parameters
     ----------
     p : array_like
-        p-values in [0, 1]; NaN entries stay NaN and are not counted in the family.
+        The p-values, in [0, 1]; NaN entries stay NaN and are not counted in the family.
     method : {"holm", "fdr_bh", "bonferroni", "none"}
         Holm's step-down (family-wise error), Benjamini-Hochberg step-up (false
         discovery rate), Bonferroni, or no correction.
@@ -272,8 +300,8 @@ def pool_trials(
         The measures to pool (e.g. ``["rms_deg", "s_max_hz"]``).
     by : str or sequence of str, optional
         Grouping columns (e.g. ``["prefilter", "estimator"]``); default: one group.
-    confidence : float
-        Confidence of the interval of each mean.
+    confidence : float, default 0.95
+        Confidence of the interval of each mean, strictly between 0 and 1.
 
     Returns
     -------

@@ -35,18 +35,31 @@ def read_markers(
     zero_is_missing: bool = True,
     rate: float | None = None,
 ) -> MarkerTrajectories:
-    """Marker trajectories of a ``.c3d``, ``.trc`` or ``.csv`` file (units as in the file).
+    """Read the marker trajectories of a ``.c3d``, ``.trc`` or ``.csv`` file.
 
     Parameters
     ----------
     path : str or Path
-        The file.
+        The file; its extension (case-insensitive) picks the reader.
     units : str, optional
-        Override the file's length unit.
-    zero_is_missing : bool
+        Override the file's length unit (``"mm"``, ``"cm"`` or ``"m"``); default
+        None keeps the unit the file declares.
+    zero_is_missing : bool, default True
         C3D only: a marker at exactly (0, 0, 0) is missing.
     rate : float, optional
-        CSV only: sampling rate in Hz (else from the file).
+        CSV only: sampling rate in Hz (default None: from the file's time column).
+
+    Returns
+    -------
+    MarkerTrajectories
+        The file's markers, in the file's length unit (or ``units``), NaN where a
+        marker is missing.
+
+    Raises
+    ------
+    DataError
+        Missing file or an extension other than ``.c3d``, ``.trc`` or ``.csv``
+        (and any error of the format's reader).
     """
     p = existing_file(path)
     ext = p.suffix.lower()
@@ -100,6 +113,14 @@ def read_trial(
         Sampling rate in Hz for files that lack it (CSV without time; STA).
     name : str, optional
         Trial name (default: the file stem).
+
+    Returns
+    -------
+    Trial
+        The recording: its markers (in the file's units), clusters, truth (empty
+        when no truth is given, save for ``angle_axis``), name, and metadata
+        (``source``, ``format``, ``units``, ``rate_hz``, ``missing_samples`` and,
+        with ``truth``, ``truth_source``; an STA trial keeps its reader's metadata).
 
     Raises
     ------

@@ -108,9 +108,17 @@ def read_c3d(
     path : str or Path
         The ``.c3d`` file.
     units : str, optional
-        Override ``POINT:UNITS``.
-    zero_is_missing : bool
+        Override ``POINT:UNITS`` (default None: the file's unit, ``"mm"`` if it
+        declares none).
+    zero_is_missing : bool, default True
         Treat a point at exactly (0, 0, 0) as missing (NaN).
+
+    Returns
+    -------
+    MarkerTrajectories
+        The ``POINT:USED`` points, shape (T, n, 3), in the file's length unit (or
+        ``units``), at ``POINT:RATE`` Hz, starting at header first frame / rate
+        seconds; NaN where a sample is missing.
 
     Raises
     ------
@@ -141,7 +149,12 @@ def read_c3d(
 
 
 def read_c3d_analogs(path: str | Path) -> tuple[list[str], NDArray[np.float64], float]:
-    """Analog channels of a C3D file.
+    """Read the analog channels of a C3D file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.c3d`` file.
 
     Returns
     -------
@@ -161,10 +174,26 @@ def read_c3d_analogs(path: str | Path) -> tuple[list[str], NDArray[np.float64], 
 def analog_at_point_rate(
     path: str | Path, channel: str, markers: MarkerTrajectories
 ) -> NDArray[np.float64]:
-    """One analog channel sampled at the frames of ``markers`` (linear interpolation).
+    """Sample one analog channel at the frames of ``markers`` (linear interpolation).
 
     Analog sample ``j`` is taken at ``start_s + j / analog_rate`` (the C3D
     convention that a frame's first analog sample is simultaneous with its points).
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.c3d`` file holding the analog channel.
+    channel : str
+        Label of the analog channel (as in ``ANALOG:LABELS``, stripped).
+    markers : MarkerTrajectories
+        The markers whose frame times (``markers.time``, seconds) the channel is
+        sampled at; its ``start_s`` is also the time of the first analog sample.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        The channel's scaled values at the ``T`` marker frames, in the channel's
+        own unit; NaN at frames outside the analog recording.
 
     Raises
     ------

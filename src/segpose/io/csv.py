@@ -41,7 +41,22 @@ def _is_number(text: str) -> bool:
 
 
 def read_table(path: str | Path) -> tuple[dict[str, str], list[str], np.ndarray]:
-    """Comment keys, header and float data (NaN for blanks) of a CSV file.
+    """Read the comment keys, header and float data (NaN for blanks) of a CSV file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file (UTF-8, a byte-order mark is allowed).
+
+    Returns
+    -------
+    meta : dict of str to str
+        The ``# key: value`` lines before the header, keys stripped and lower-cased,
+        values stripped.
+    header : list of str
+        The header row's cells, stripped.
+    data : ndarray, shape (N, len(header))
+        The ``N`` non-blank data rows as floats, NaN for a blank or ``nan`` cell.
 
     Raises
     ------
@@ -103,6 +118,21 @@ def read_csv(
         Length unit of the coordinates (overrides the ``# units:`` comment).
     rate : float, optional
         Sampling rate in Hz (overrides the comment and the time column).
+
+    Returns
+    -------
+    MarkerTrajectories
+        The markers in column order, shape (T, n, 3), in ``units`` (else the
+        comment's unit, else mm), starting at the first ``time`` value in seconds
+        (0 without a time column); NaN where a coordinate is blank.
+
+    Raises
+    ------
+    DataError
+        Any error of :func:`read_table`; a column that is not ``<marker>_x/_y/_z``
+        (nor time or frame); a marker without all three axes; no marker column;
+        no data row; no way to tell the rate; a time column that does not increase;
+        an unknown unit.
     """
     meta, header, data = read_table(path)
     src = str(path)

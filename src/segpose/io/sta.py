@@ -51,11 +51,25 @@ def _info_text(info: Any, *keys: str) -> str:
 
 
 def sampling_rate(info: Any) -> float | None:
-    """Rate of the MAT rows, Hz, from the ``info`` text.
+    """Return the rate of the MAT rows, Hz, from the ``info`` text.
 
     The last "<n> Hz" of ``sampling_frequency`` (e.g. "60 Hz downsample to
     30Hz" → 30); if the reference-data text names a lower rate ("fluoroscopy at
     30Hz"), that one, because each row is a reference (bone-pose) frame.
+
+    Parameters
+    ----------
+    info : MAT struct or None
+        The file's ``info`` struct (as loaded by :func:`load_sta`); its
+        ``sampling_frequency`` and ``reference_data_source`` (or
+        ``reference_data``) fields are read, matched case-insensitively. None or a
+        struct without these fields gives no rate.
+
+    Returns
+    -------
+    float or None
+        The rate in Hz ("<n> Hz" or "<n> fps" in the text), or None if the text
+        names none.
     """
     hz = [float(v) for v in _HZ.findall(_info_text(info, "sampling_frequency"))]
     ref = [
@@ -66,13 +80,41 @@ def sampling_rate(info: Any) -> float | None:
 
 
 def rotations_from_gra(gra: NDArray, layout: str = "row") -> NDArray[np.float64]:
-    """(N, 9) → (N, 3, 3) rotations; ``layout`` "row" (C order) or "column" (Fortran order)."""
+    """Reshape the (N, 9) ``gRa`` rows into (N, 3, 3) rotation matrices.
+
+    Parameters
+    ----------
+    gra : array_like, shape (N, 9)
+        The ``gRa`` field: one bone-to-lab rotation per row (any shape whose size
+        is a multiple of 9 is read as such rows).
+    layout : {"row", "column"}, default "row"
+        How the nine values are ordered: "row" reads them row-major (C order),
+        "column" column-major (Fortran order, i.e. the transpose). Any value other
+        than "row" is read as "column".
+
+    Returns
+    -------
+    ndarray, shape (N, 3, 3)
+        The rotations, as floats (NaN rows stay NaN).
+    """
     R = np.asarray(gra, dtype=np.float64).reshape(-1, 3, 3)
     return R if layout == "row" else np.swapaxes(R, 1, 2)
 
 
 def proper_rotation_error(R: NDArray) -> float:
-    """max |RRᵀ − I| and |det R − 1| over the finite frames (0 if none)."""
+    """Return how far rotations are from proper: max |RRᵀ − I| and |det R − 1|.
+
+    Parameters
+    ----------
+    R : ndarray, shape (N, 3, 3)
+        Rotation matrices; frames with a non-finite entry are ignored.
+
+    Returns
+    -------
+    float
+        The largest entry of |RRᵀ − I| or value of |det R − 1| over the finite
+        frames (dimensionless; 0 if no frame is finite).
+    """
     ok = np.isfinite(R).all(axis=(1, 2))
     if not ok.any():
         return 0.0
@@ -82,7 +124,7 @@ def proper_rotation_error(R: NDArray) -> float:
 
 
 def joint_spread(R_p: NDArray, t_p: NDArray, R_d: NDArray, t_d: NDArray) -> float:
-    """Joint-consistency residual of two segments' poses (SCoRE, Ehrig et al. 2006), mm.
+    """Compute the joint-consistency residual of two segments' poses (SCoRE, Ehrig et al. 2006).
 
     Finds the point fixed in both segments that moves least between them — the
     joint centre, ``c_p`` in the proximal and ``c_d`` in the distal frame, by
@@ -90,6 +132,23 @@ def joint_spread(R_p: NDArray, t_p: NDArray, R_d: NDArray, t_d: NDArray) -> floa
     and returns the RMS distance between its two images. A real knee or
     shoulder gives a few mm to a few cm (the joint is not a perfect ball and
     the poses carry errors); a wrong reading of the rotations gives much more.
+
+    Parameters
+    ----------
+    R_p : ndarray, shape (N, 3, 3)
+        Bone-to-lab rotations of the proximal segment.
+    t_p : ndarray, shape (N, 3)
+        Lab position of the proximal segment's origin, mm.
+    R_d : ndarray, shape (N, 3, 3)
+        Bone-to-lab rotations of the distal segment (same frames as ``R_p``).
+    t_d : ndarray, shape (N, 3)
+        Lab position of the distal segment's origin, mm.
+
+    Returns
+    -------
+    float
+        The RMS distance, in the units of ``t_p`` and ``t_d`` (mm), over the frames
+        where both poses are finite; NaN if fewer than 3 such frames.
     """
     ok = np.isfinite(R_p).all(axis=(1, 2)) & np.isfinite(R_d).all(axis=(1, 2))
     ok &= np.isfinite(t_p).all(axis=1) & np.isfinite(t_d).all(axis=1)
@@ -103,7 +162,7 @@ def joint_spread(R_p: NDArray, t_p: NDArray, R_d: NDArray, t_d: NDArray) -> floa
 
 
 def gra_layout_check(segments: dict[str, tuple[NDArray, NDArray]]) -> dict[str, Any]:
-    """Which reading of ``gRa`` is right: proper rotations, and joint consistency.
+    """Decide which reading of ``gRa`` is right: proper rotations, and joint consistency.
 
     Parameters
     ----------
@@ -144,7 +203,26 @@ def gra_layout_check(segments: dict[str, tuple[NDArray, NDArray]]) -> dict[str, 
 
 
 def load_sta(path: str | Path) -> tuple[str, Any]:
-    """The top-level variable name and struct of an STA MAT file."""
+    """Load an STA MAT file and return its top-level variable name and struct.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.mat`` file (loaded with ``squeeze_me=True, struct_as_record=False``).
+
+    Returns
+    -------
+    name : str
+        The first variable's name, e.g. ``"dataSample_<LAB>_<task>"``.
+    struct : MAT struct
+        That variable (a ``scipy.io`` ``mat_struct`` with ``info`` and ``subjNN``
+        fields in an STA file).
+
+    Raises
+    ------
+    DataError
+        Missing or unreadable file, or a MAT file holding no variable.
+    """
     p = existing_file(path)
     from scipy.io import loadmat
 
@@ -176,9 +254,9 @@ def read_sta(
         The ``.mat`` file.
     rate : float, optional
         Rate in Hz; default from the file's ``info`` (see :func:`sampling_rate`).
-    layout : str
-        Reading of ``gRa``: "row" (verified, default) or "column".
-    raw_markers : bool
+    layout : {"row", "column"}, default "row"
+        Reading of ``gRa``: "row" (verified) or "column".
+    raw_markers : bool, default False
         Use ``mrk_raw`` (before the contributors' gap filling, with its NaN
         gaps) where a segment has it, instead of ``mrk``.
 
@@ -187,6 +265,18 @@ def read_sta(
     list of Trial
         Metadata: lab, task, subject, trial, citation, ``gra_check`` (see
         :func:`gra_layout_check`), anatomical landmarks in the bone frame, notes.
+
+    Raises
+    ------
+    DataError
+        Unreadable file, no sampling frequency (and no ``rate``), segments of
+        different frame counts, or a trial without a frame with a usable marker.
+
+    Warns
+    -----
+    UserWarning
+        For trials skipped (no segment with both markers and a pose) and for
+        segments whose markers are left out (no bone pose).
     """
     src = str(path)
     var, top = load_sta(path)

@@ -41,13 +41,26 @@ def read_trc(path: str | Path, *, units: str | None = None) -> MarkerTrajectorie
     path : str or Path
         The ``.trc`` file.
     units : str, optional
-        Override the header's ``Units`` (the positions are taken to be in these units).
+        Override the header's ``Units`` (the positions are taken to be in these units);
+        default None keeps the header's unit.
+
+    Returns
+    -------
+    MarkerTrajectories
+        The ``NumMarkers`` markers, shape (T, n, 3), in the header's ``Units`` (or
+        ``units``), at ``DataRate`` Hz, starting at the first row's ``Time`` in
+        seconds (0 if blank); NaN where a cell is blank.
 
     Raises
     ------
     DataError
         Missing file, malformed header, unknown unit, ragged row or non-numeric cell
         (naming the file and the line).
+
+    Warns
+    -----
+    UserWarning
+        If the header's ``NumFrames`` differs from the number of data rows.
     """
     p = existing_file(path)
     src = str(p)
@@ -119,7 +132,7 @@ def write_trc(path: str | Path, markers: MarkerTrajectories, *, precision: int =
         Output file (overwritten).
     markers : MarkerTrajectories
         What to write; NaN samples become blank cells.
-    precision : int
+    precision : int, default 6
         Decimals of the coordinates (6 → 1e-6 of the unit).
 
     Returns

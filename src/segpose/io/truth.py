@@ -70,6 +70,29 @@ def read_truth_csv(
 ) -> Truth:
     """Read a truth CSV (angle and/or pose columns) aligned to ``markers``.
 
+    Parameters
+    ----------
+    path : str or Path
+        The truth ``.csv`` file (layout in the module docstring).
+    markers : MarkerTrajectories
+        The trial's markers: the truth is resampled to their frame times
+        (``markers.time``, s) and its pose translations converted to their units.
+    channel : str, optional
+        The angle column to use as ``angle_deg``, with or without its ``_deg``
+        suffix; default None: ``theta_deg`` if present, else the first ``_deg``
+        column.
+    angle_axis : array_like, shape (3,), optional
+        Lab axis of the angle (right-hand rule); default None leaves it unknown.
+
+    Returns
+    -------
+    Truth
+        ``angles`` (degrees, every ``<name>_deg`` column), ``angle_deg`` (the chosen
+        one), ``angle_axis``, and ``poses`` (one :class:`~segpose.data.PoseSeries`
+        per segment with all 12 pose columns, rotations projected onto SO(3),
+        translations in the markers' units), all of length T, NaN outside the
+        truth's time span.
+
     Raises
     ------
     DataError
@@ -132,7 +155,7 @@ def read_truth(
     scale: float = 1.0,
     angle_axis: ArrayLike | None = None,
 ) -> Truth:
-    """Truth for ``markers`` from a truth CSV or a C3D analog channel.
+    """Read the truth for ``markers`` from a truth CSV or a C3D analog channel.
 
     Parameters
     ----------
@@ -143,10 +166,23 @@ def read_truth(
         The trial's markers (their clock and units).
     channel : str, optional
         CSV: the angle column to use as ``angle_deg``; C3D: the analog channel (required).
-    scale : float
+    scale : float, default 1.0
         Analog channel only: degrees per analog unit.
     angle_axis : array_like (3,), optional
         Lab axis of the angle.
+
+    Returns
+    -------
+    Truth
+        CSV: as :func:`read_truth_csv` returns it. C3D: ``angle_deg`` (the channel
+        at the marker frames times ``scale``, degrees, shape (T,)), the same series
+        as ``angles[channel]``, and ``angle_axis``.
+
+    Raises
+    ------
+    DataError
+        A C3D file without ``channel``, an absent analog channel, or any error of
+        :func:`read_truth_csv`.
     """
     p = Path(path)
     if p.suffix.lower() == ".c3d":
@@ -180,7 +216,7 @@ def write_truth_csv(
         What to write.
     time_s : array_like (T,)
         Time of each row, s (the markers' clock).
-    units : str
+    units : str, default "mm"
         Length unit of the pose translations in the file.
 
     Returns

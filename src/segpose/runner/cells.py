@@ -30,19 +30,77 @@ from .experiment import PATH_PARAMS, Experiment, PluginSpec
 
 
 def derive_seed(seed: int, name: str) -> int:
-    """A 32-bit seed from an experiment seed and a name (SHA-256; stable across platforms)."""
+    """Derive a 32-bit seed from an experiment seed and a name (SHA-256; stable across platforms).
+
+    Parameters
+    ----------
+    seed : int
+        The experiment's seed (converted with ``int``).
+    name : str
+        What the seed is for (e.g. ``"prefilter[1]"`` or ``"cell\\x00<cell name>"``).
+
+    Returns
+    -------
+    int
+        The first 4 bytes (little-endian) of SHA-256(``"<seed>\\x00<name>"``), in
+        [0, 2**32).
+    """
     digest = hashlib.sha256(f"{int(seed)}\x00{name}".encode()).digest()
     return int.from_bytes(digest[:4], "little")
 
 
 def cell_seed(experiment_seed: int, cell_name: str) -> int:
-    """The seed of cell ``cell_name`` (see :func:`derive_seed`)."""
+    """Return the seed of cell ``cell_name`` (see :func:`derive_seed`).
+
+    Parameters
+    ----------
+    experiment_seed : int
+        The experiment's seed (``[experiment] seed``).
+    cell_name : str
+        The cell's name, ``trial/cluster/prefilter.label/estimator.label``.
+
+    Returns
+    -------
+    int
+        ``derive_seed(experiment_seed, "cell\\x00" + cell_name)``, a 32-bit seed that
+        depends on neither the order of the cells nor the executor.
+    """
     return derive_seed(experiment_seed, "cell\x00" + cell_name)
 
 
 @dataclass(frozen=True)
 class Cell:
-    """One cell of the matrix (everything but the data)."""
+    """One cell of the matrix (everything but the data).
+
+    Parameters
+    ----------
+    name : str
+        ``trial_id/cluster/prefilter/estimator`` (see the module docstring).
+    key : str
+        The cell key, 32 hex digits (:func:`cell_key`): a stored cell with this key
+        is not recomputed.
+    seed : int
+        The cell's 32-bit seed (:func:`cell_seed`).
+    dataset : str
+        The dataset's label.
+    dataset_index : int
+        Index of the dataset spec in :attr:`Experiment.datasets`.
+    trial : str
+        The trial's :attr:`~segpose.data.Trial.name`.
+    trial_id : str
+        First component of the cell name: the dataset label, or
+        ``dataset.label:trial.name`` when the dataset yields several trials.
+    cluster : str
+        The cluster estimated (``"*"`` when the dataset failed to load).
+    prefilter : str
+        The prefilter's label.
+    prefilter_index : int
+        Index of the prefilter spec in :attr:`Experiment.prefilters`.
+    estimator : str
+        The estimator's label.
+    estimator_index : int
+        Index of the estimator spec in :attr:`Experiment.estimators`.
+    """
 
     name: str
     key: str
@@ -97,7 +155,22 @@ def _content_hash(path: str) -> str:
 
 
 def spec_fingerprint(spec: PluginSpec) -> dict[str, Any]:
-    """What of a plugin spec enters the cell key: plugin, parameters, version, data files."""
+    """Return what of a plugin spec enters the cell key: plugin, parameters, version, data files.
+
+    Parameters
+    ----------
+    spec : PluginSpec
+        A dataset, prefilter or estimator spec of the experiment.
+
+    Returns
+    -------
+    dict
+        ``plugin`` (registry name), ``params`` (the parameters as written, in a
+        canonical form: keys sorted, ``6`` and ``6.0`` alike), ``version`` (the
+        plugin's version, ``"?"`` if unknown) and, for a dataset, ``files``: the
+        SHA-256 of each existing file or folder named by a path parameter
+        (``path``, ``truth``).
+    """
     versions = get_registry().versions()
     out: dict[str, Any] = {
         "plugin": spec.plugin,
@@ -116,7 +189,29 @@ def spec_fingerprint(spec: PluginSpec) -> dict[str, Any]:
 def cell_key(
     name: str, experiment: Experiment, ds: PluginSpec, pf: PluginSpec, est: PluginSpec
 ) -> str:
-    """The hex key of a cell: hash of its name, parameters and versions (see module docs)."""
+    """Return the hex key of a cell: hash of its name, parameters and versions.
+
+    Parameters
+    ----------
+    name : str
+        The cell's name.
+    experiment : Experiment
+        The experiment (its analysis settings ``reference_frame`` and ``periods`` and
+        its ``seed`` enter the key).
+    ds : PluginSpec
+        The cell's dataset spec.
+    pf : PluginSpec
+        The cell's prefilter spec.
+    est : PluginSpec
+        The cell's estimator spec.
+
+    Returns
+    -------
+    str
+        The first 32 hex digits of the SHA-256 of the canonical JSON of the name,
+        segpose's version, the three :func:`spec_fingerprint` and the settings
+        (see the module docstring).
+    """
     payload = {
         "name": name,
         "segpose": __version__,
@@ -131,9 +226,20 @@ def cell_key(
 
 
 def trial_ids(dataset: PluginSpec | str, trials: Sequence[Trial]) -> list[str]:
-    """The trial component of the cell names of ``trials`` (one per trial).
+    """Return the trial component of the cell names of ``trials`` (one per trial).
 
-    ``dataset`` is the dataset's spec or its label.
+    Parameters
+    ----------
+    dataset : PluginSpec or str
+        The dataset's spec or its label.
+    trials : sequence of Trial
+        The trials the dataset yielded.
+
+    Returns
+    -------
+    list of str
+        ``[label]`` for a single trial, else ``"<label>:<trial.name>"`` for each trial,
+        in order.
     """
     label = dataset if isinstance(dataset, str) else dataset.label
     if len(trials) == 1:
@@ -144,7 +250,7 @@ def trial_ids(dataset: PluginSpec | str, trials: Sequence[Trial]) -> list[str]:
 def plan_cells(
     experiment: Experiment, trials: Sequence[Sequence[Trial] | BaseException]
 ) -> tuple[list[Cell], dict[tuple[int, int], list[Cell]]]:
-    """Every cell of ``experiment``, in a deterministic order.
+    """Plan every cell of ``experiment``, in a deterministic order.
 
     Parameters
     ----------

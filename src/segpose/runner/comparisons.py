@@ -137,7 +137,7 @@ def _pairs(index: ApexIndex, cell_a: str, cell_b: str, kind: str) -> tuple[np.nd
 def comparisons_table(
     cells: pd.DataFrame, apexes: pd.DataFrame, plan: dict[str, Any]
 ) -> pd.DataFrame:
-    """The comparisons of ``plan["compare"]`` on every unit (trial × cluster) and pooled.
+    """Run the comparisons of ``plan["compare"]`` on every unit (trial × cluster) and pooled.
 
     Per unit: the F-test of eq. 10's dispersions (maxima and minima) and the paired
     tests of E% (eq. 9) over the same true apexes. Pooled over the trials of one
@@ -145,6 +145,28 @@ def comparisons_table(
     dispersion (s² averaged with weights n − 2, df = Σ(n − 2)) and paired tests on
     all apex pairs. ``p_corrected`` corrects every finite ``p`` of the table as one
     family with ``compare.correction``.
+
+    Parameters
+    ----------
+    cells : pandas.DataFrame
+        The cells table (:func:`segpose.runner.tables.cells_table`); only rows with
+        status ``ok`` are used, through their columns ``cell``, ``unit``, ``method``,
+        ``pool``, ``dataset``, ``trial``, ``cluster``, ``s_max_hz``, ``s_min_hz``,
+        ``n_max``, ``n_min`` and the ``compare.unit_measures``.
+    apexes : pandas.DataFrame
+        The apexes table (:func:`segpose.runner.tables.apexes_table`): ``cell``,
+        ``kind``, ``k`` and ``e_pct`` of every true apex of every cell.
+    plan : dict
+        The run's plan (``plan.json``); its ``"compare"`` entry (the
+        :class:`~segpose.runner.experiment.CompareSpec` as a dict) says which method
+        pairs and tests, the confidences, ``alpha`` and the correction.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per test, columns :data:`COMPARISON_COLUMNS` (``level`` is
+        ``"trial"``, ``"pooled"`` or ``"units"``; ``note`` says why a test could not
+        be computed); ``attrs["work_seconds"]`` holds the time spent in the tests.
     """
     from ..analysis import correct_pvalues
 

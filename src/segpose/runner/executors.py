@@ -38,7 +38,27 @@ class Executor:
         """Apply ``fn`` to each item; yield ``(index, result)`` as each finishes.
 
         An exception raised by ``fn`` (or by the machinery, e.g. a dead worker)
-        is yielded in place of the result, never raised.
+        is yielded in place of the result, never raised. Subclasses implement it.
+
+        Parameters
+        ----------
+        fn : callable
+            A picklable function of one argument (e.g.
+            :func:`~segpose.runner.pipeline.run_group`).
+        items : iterable
+            The arguments, one per call (picklable tasks).
+
+        Yields
+        ------
+        index : int
+            Position of the item in ``items``.
+        result : object
+            ``fn(item)``, or the exception raised by it or by the machinery.
+
+        Raises
+        ------
+        NotImplementedError
+            Always, in this base class.
         """
         raise NotImplementedError
 
@@ -46,7 +66,13 @@ class Executor:
         """Release workers and clusters."""
 
     def describe(self) -> dict[str, Any]:
-        """Name and size, for the manifest."""
+        """Describe the executor for the manifest.
+
+        Returns
+        -------
+        dict
+            ``executor`` (its name) and ``workers`` (its number of workers).
+        """
         return {"executor": self.name, "workers": self.workers}
 
     def __enter__(self) -> Executor:
@@ -64,7 +90,23 @@ class SerialExecutor(Executor):
     def map_unordered(
         self, fn: Callable[[Any], Any], items: Iterable[Any]
     ) -> Iterator[tuple[int, Any]]:
-        """Apply ``fn`` to each item in turn."""
+        """Apply ``fn`` to each item in turn, in this process.
+
+        Parameters
+        ----------
+        fn : callable
+            A picklable function of one argument (e.g.
+            :func:`~segpose.runner.pipeline.run_group`).
+        items : iterable
+            The arguments, one per call (picklable tasks).
+
+        Yields
+        ------
+        index : int
+            Position of the item in ``items``.
+        result : object
+            ``fn(item)``, or the exception it raised; items come back in order.
+        """
         for i, item in enumerate(items):
             try:
                 yield i, fn(item)
@@ -90,7 +132,16 @@ def _mp_context() -> multiprocessing.context.BaseContext:
 
 
 class ProcessExecutor(Executor):
-    """A pool of local processes (:class:`concurrent.futures.ProcessPoolExecutor`)."""
+    """A pool of local processes (:class:`concurrent.futures.ProcessPoolExecutor`).
+
+    The pool starts on the first :meth:`map_unordered`, with the ``forkserver`` start
+    method where available.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Number of processes (default: the number of cores; at least 1).
+    """
 
     name = "local"
 
@@ -101,7 +152,24 @@ class ProcessExecutor(Executor):
     def map_unordered(
         self, fn: Callable[[Any], Any], items: Iterable[Any]
     ) -> Iterator[tuple[int, Any]]:
-        """Submit every item, yield results as they complete."""
+        """Submit every item to the process pool, yield results as they complete.
+
+        Parameters
+        ----------
+        fn : callable
+            A picklable function of one argument (e.g.
+            :func:`~segpose.runner.pipeline.run_group`).
+        items : iterable
+            The arguments, one per call (picklable tasks).
+
+        Yields
+        ------
+        index : int
+            Position of the item in ``items``.
+        result : object
+            ``fn(item)``, or the exception it raised (or, e.g., ``BrokenProcessPool``
+            when a worker died).
+        """
         if self._pool is None:
             self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=_mp_context())
         futures = {self._pool.submit(fn, item): i for i, item in enumerate(items)}
@@ -128,8 +196,8 @@ class DaskExecutor(Executor):
     scheduler : str, optional
         Address of a running scheduler (``tcp://host:8786``). Its workers must be
         able to import segpose, the plugins, and any ``--plugin`` module.
-    processes : bool
-        LocalCluster workers as processes (default) or threads of this process.
+    processes : bool, default True
+        LocalCluster workers as processes (True) or threads of this process.
     """
 
     name = "dask"
@@ -167,7 +235,24 @@ class DaskExecutor(Executor):
     def map_unordered(
         self, fn: Callable[[Any], Any], items: Iterable[Any]
     ) -> Iterator[tuple[int, Any]]:
-        """Submit every item to the cluster, yield results as they complete."""
+        """Submit every item to the cluster, yield results as they complete.
+
+        Parameters
+        ----------
+        fn : callable
+            A picklable function of one argument (e.g.
+            :func:`~segpose.runner.pipeline.run_group`).
+        items : iterable
+            The arguments, one per call (picklable tasks).
+
+        Yields
+        ------
+        index : int
+            Position of the item in ``items``.
+        result : object
+            ``fn(item)``, or the exception it raised (or, e.g., ``KilledWorker``
+            when a worker was lost).
+        """
         from distributed import as_completed
 
         futures = []
@@ -190,15 +275,43 @@ class DaskExecutor(Executor):
             self._cluster.close()
 
     def describe(self) -> dict[str, Any]:
-        """Name, size and scheduler address."""
+        """Describe the executor for the manifest.
+
+        Returns
+        -------
+        dict
+            ``executor`` (``"dask"``), ``workers`` (its number of workers) and
+            ``scheduler`` (the address given, or None for a LocalCluster).
+        """
         return {"executor": self.name, "workers": self.workers, "scheduler": self.scheduler}
 
 
 def make_executor(name: str, workers: int | None = None, scheduler: str | None = None) -> Executor:
-    """The executor called ``name`` (``serial``, ``local`` or ``dask``).
+    """Create the executor called ``name`` (``serial``, ``local`` or ``dask``).
 
     ``local`` with one worker runs serially (no process to start); a ``scheduler``
     address implies ``dask``.
+
+    Parameters
+    ----------
+    name : {"serial", "local", "dask"}
+        The executor's name (:data:`EXECUTORS`).
+    workers : int, optional
+        Number of local processes or LocalCluster workers, at least 1 (default: the
+        number of cores).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``).
+
+    Returns
+    -------
+    Executor
+        A :class:`SerialExecutor`, :class:`ProcessExecutor` or :class:`DaskExecutor`
+        (to be used as a context manager, which closes it).
+
+    Raises
+    ------
+    ExecutorError
+        For an unknown name, ``workers`` below 1, or a Dask cluster that cannot start.
     """
     if scheduler and name != "dask":
         name = "dask"

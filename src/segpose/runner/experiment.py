@@ -6,10 +6,10 @@ An experiment file has the sections ``[experiment]``, ``[[dataset]]``,
 :class:`~segpose.errors.ExperimentError` whose message starts with the file and
 the key, e.g. ``demo.toml: prefilter[1].params.cutoff_hz: ...``.
 
-Grid rule
----------
-A list-valued parameter expands to a grid (the Cartesian product over every
-list-valued parameter of one entry, keys in sorted order, values in the order
+Notes
+-----
+Grid rule: a list-valued parameter expands to a grid (the Cartesian product over
+every list-valued parameter of one entry, keys in sorted order, values in the order
 written). A parameter that is itself vector-valued (its annotation names a
 sequence/array type, or its default is a list or tuple: e.g. ``angle_axis``)
 takes a flat list as one value; a list *of lists* is its grid. Tables
@@ -62,10 +62,12 @@ _COMPARE_KEYS = {
 class PluginSpec:
     """One configured plugin of an experiment (one grid point of one entry).
 
-    Attributes
+    Parameters
     ----------
-    kind, plugin : str
-        Plugin kind and registry name.
+    kind : {"dataset", "prefilter", "estimator"}
+        Plugin kind.
+    plugin : str
+        The plugin's registry name.
     key : str
         Where it comes from in the file, e.g. ``prefilter[1]``.
     params : dict
@@ -75,7 +77,7 @@ class PluginSpec:
         The parameters given to the plugin (paths made absolute).
     label : str
         The plugin's deterministic label (``kalman[order=2]``).
-    clusters : tuple of str or None
+    clusters : tuple of str or None, default None
         Datasets only: the clusters to estimate (None = every cluster).
     """
 
@@ -88,13 +90,31 @@ class PluginSpec:
     clusters: tuple[str, ...] | None = None
 
     def build(self) -> Component:
-        """A validated instance of the plugin with the resolved parameters."""
+        """Build a validated instance of the plugin with the resolved parameters.
+
+        Returns
+        -------
+        Component
+            A new dataset, prefilter or estimator instance, created by the registry
+            from :attr:`resolved`.
+        """
         return get_registry().create(self.kind, self.plugin, **self.resolved)
 
 
 @dataclass(frozen=True)
 class Comparison:
-    """A pair of methods (``prefilter.label/estimator.label``) and the tests to run on it."""
+    """A pair of methods (``prefilter.label/estimator.label``) and the tests to run on it.
+
+    Parameters
+    ----------
+    a : str
+        Method A (``prefilter.label/estimator.label``), the one tested against B
+        (e.g. the one-sided F-test's H1 is s_A > s_B).
+    b : str
+        Method B, e.g. the ``compare.baseline``.
+    tests : tuple of str
+        Tests to run, among ``"f_dispersion"``, ``"paired_t"`` and ``"wilcoxon"``.
+    """
 
     a: str
     b: str
@@ -103,7 +123,26 @@ class Comparison:
 
 @dataclass(frozen=True)
 class CompareSpec:
-    """The ``[compare]`` section: which method pairs, which tests, which correction."""
+    """The ``[compare]`` section: which method pairs, which tests, which correction.
+
+    Parameters
+    ----------
+    comparisons : tuple of Comparison, default ()
+        The method pairs to compare (from ``compare.baseline`` or ``compare.pairs``).
+    correction : {"holm", "fdr_bh", "bonferroni", "none"}, default "holm"
+        Multiple-comparison correction applied to every finite p of the comparisons
+        table as one family.
+    f_confidence : float, default 0.99
+        Confidence of the F-test's critical value (the paper's 0.99).
+    t_confidence : float, default 0.95
+        Confidence of the paired t-test (its interval, critical value and
+        significance at p < 1 - t_confidence).
+    alpha : float, default 0.05
+        Significance level of the Wilcoxon test and of the corrected p-values.
+    unit_measures : tuple of str, default ()
+        Cell measures (among :data:`UNIT_MEASURES`) also tested with units
+        (trial × cluster) as paired replicates.
+    """
 
     comparisons: tuple[Comparison, ...] = ()
     correction: str = "holm"
@@ -115,7 +154,40 @@ class CompareSpec:
 
 @dataclass(frozen=True)
 class Experiment:
-    """A validated experiment: every plugin entry expanded to its grid points."""
+    """A validated experiment: every plugin entry expanded to its grid points.
+
+    Parameters
+    ----------
+    name : str
+        ``experiment.name`` (default in the file: the file's stem).
+    seed : int
+        ``experiment.seed`` (≥ 0): decides every cell seed and every unset plugin seed.
+    path : Path
+        The experiment file (as given; error messages name it).
+    text : str
+        The file's TOML content, copied into the output directory and manifest.
+    datasets : tuple of PluginSpec
+        The dataset grid points, in file order.
+    prefilters : tuple of PluginSpec
+        The prefilter grid points (one ``none`` prefilter if the file gives none).
+    estimators : tuple of PluginSpec
+        The estimator grid points.
+    compare : CompareSpec
+        The ``[compare]`` section.
+    reference_frame : int or None, default None
+        ``experiment.reference_frame``: the frame index (≥ 0) the estimated angle and
+        the bone calibration are measured from; None: in each cell, the first frame
+        where the pose and every truth of the cell are defined.
+    periods : {"centred", "consecutive"}, default "centred"
+        ``experiment.periods``: the reading of eq. 8.
+    description : str, default ""
+        ``experiment.description``.
+    report : dict, default {}
+        The ``[report]`` table (keys ``trial``, ``clusters``, ``reported``).
+    joints : tuple of dict, default ()
+        The ``[[joint]]`` entries, each with ``name``, ``proximal``, ``distal`` and
+        ``sequence`` (default ``"ZXY"``).
+    """
 
     name: str
     seed: int
@@ -347,6 +419,16 @@ def parse_experiment(
         The file it came from (errors name it).
     base_dir : path-like, optional
         Directory relative paths are resolved against (default: the file's directory).
+
+    Returns
+    -------
+    Experiment
+        The validated experiment, every entry expanded to its grid points.
+
+    Raises
+    ------
+    ExperimentError
+        Naming the file and the key, for invalid TOML or any invalid content.
     """
     path = Path(path)
     try:
@@ -430,6 +512,11 @@ def load_experiment(path: str | Path, *, base_dir: str | Path | None = None) -> 
         The TOML file.
     base_dir : path-like, optional
         Directory relative dataset paths are resolved against (default: the file's directory).
+
+    Returns
+    -------
+    Experiment
+        The validated experiment (see :func:`parse_experiment`).
 
     Raises
     ------

@@ -34,7 +34,23 @@ def _save(fig: plt.Figure, path: Path) -> None:
 
 
 def angles(series: Mapping[str, pd.DataFrame], unit: str, path: Path) -> str:
-    """True and estimated angle over time, one panel per method (Figs. 3–5 and 10)."""
+    """Draw the true and estimated angle over time, one panel per method (Figs. 3–5 and 10).
+
+    Parameters
+    ----------
+    series : mapping of str to pandas.DataFrame
+        Method (``prefilter/estimator``) → the cell's stored series (columns ``time_s``,
+        ``true_deg``, ``est_deg``); methods without ``est_deg`` are left out.
+    unit : str
+        The unit (``trial_id/cluster``), named in the caption.
+    path : Path
+        Where to save the PNG.
+
+    Returns
+    -------
+    str
+        The figure's caption.
+    """
     methods = [m for m, s in series.items() if "est_deg" in s]
     fig, axes = plt.subplots(
         len(methods), 1, figsize=(8, 1.9 * len(methods) + 0.6), sharex=True, squeeze=False
@@ -57,7 +73,30 @@ def angles(series: Mapping[str, pd.DataFrame], unit: str, path: Path) -> str:
 def closeup(
     series: Mapping[str, pd.DataFrame], apexes: Mapping[str, pd.DataFrame], unit: str, path: Path
 ) -> str:
-    """A window of about three periods in the middle of the trial, all methods (Fig. 8)."""
+    """Draw a window of about three periods in the middle of the trial, all methods (Fig. 8).
+
+    The period is the median true eq. 8 frequency of the first method with one (a 4 s
+    window without).
+
+    Parameters
+    ----------
+    series : mapping of str to pandas.DataFrame
+        Method (``prefilter/estimator``) → the cell's stored series (columns ``time_s``,
+        ``true_deg``, ``est_deg``), the same frames for every method.
+    apexes : mapping of str to pandas.DataFrame
+        Method → the cell's apex table (columns ``kind``, ``k``, ``theta_true_deg``,
+        ``theta_est_deg``, ``e_pct``, ``f_true_hz``, ``f_est_hz``), the same true apexes
+        for every method.
+    unit : str
+        The unit (``trial_id/cluster``), named in the caption.
+    path : Path
+        Where to save the PNG.
+
+    Returns
+    -------
+    str
+        The figure's caption.
+    """
     first = next(iter(series.values()))
     t = first["time_s"].to_numpy(float)
     freq = np.nan
@@ -96,7 +135,24 @@ def _by_kind(apexes: Mapping[str, pd.DataFrame], kind: str) -> dict[str, pd.Data
 
 
 def amplitudes(apexes: Mapping[str, pd.DataFrame], unit: str, path: Path) -> str:
-    """Maximal angular amplitude at each apex, true and per method (Fig. 6)."""
+    """Draw the maximal angular amplitude at each maximum, true and per method (Fig. 6).
+
+    Parameters
+    ----------
+    apexes : mapping of str to pandas.DataFrame
+        Method → the cell's apex table (columns ``kind``, ``k``, ``theta_true_deg``,
+        ``theta_est_deg``, ``e_pct``, ``f_true_hz``, ``f_est_hz``), the same true apexes
+        for every method.
+    unit : str
+        The unit (``trial_id/cluster``), named in the caption.
+    path : Path
+        Where to save the PNG.
+
+    Returns
+    -------
+    str
+        The figure's caption.
+    """
     mx = _by_kind(apexes, "max")
     fig, ax = plt.subplots(figsize=(10, 3.6))
     first = next(iter(mx.values()))
@@ -114,7 +170,24 @@ def amplitudes(apexes: Mapping[str, pd.DataFrame], unit: str, path: Path) -> str
 
 
 def e_percent(apexes: Mapping[str, pd.DataFrame], unit: str, path: Path) -> str:
-    """E% (eq. 9) at each maximum and minimum, per method (Fig. 7)."""
+    """Draw E% (eq. 9) at each maximum and minimum, per method (Fig. 7).
+
+    Parameters
+    ----------
+    apexes : mapping of str to pandas.DataFrame
+        Method → the cell's apex table (columns ``kind``, ``k``, ``theta_true_deg``,
+        ``theta_est_deg``, ``e_pct``, ``f_true_hz``, ``f_est_hz``), the same true apexes
+        for every method.
+    unit : str
+        The unit (``trial_id/cluster``), named in the caption.
+    path : Path
+        Where to save the PNG.
+
+    Returns
+    -------
+    str
+        The figure's caption.
+    """
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharey=True)
     for ax, kind in zip(axes, ("max", "min")):
         for i, (m, a) in enumerate(_by_kind(apexes, kind).items()):
@@ -132,7 +205,24 @@ def e_percent(apexes: Mapping[str, pd.DataFrame], unit: str, path: Path) -> str:
 
 
 def frequencies(apexes: Mapping[str, pd.DataFrame], unit: str, path: Path) -> str:
-    """Instantaneous frequency (eq. 8) at each maximum and minimum (Fig. 9)."""
+    """Draw the instantaneous frequency (eq. 8) at each maximum and minimum (Fig. 9).
+
+    Parameters
+    ----------
+    apexes : mapping of str to pandas.DataFrame
+        Method → the cell's apex table (columns ``kind``, ``k``, ``theta_true_deg``,
+        ``theta_est_deg``, ``e_pct``, ``f_true_hz``, ``f_est_hz``), the same true apexes
+        for every method.
+    unit : str
+        The unit (``trial_id/cluster``), named in the caption.
+    path : Path
+        Where to save the PNG.
+
+    Returns
+    -------
+    str
+        The figure's caption.
+    """
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharey=True)
     for ax, kind, tag in zip(axes, ("max", "min"), ("(a) maxima", "(b) minima")):
         groups = _by_kind(apexes, kind)
@@ -152,7 +242,24 @@ def frequencies(apexes: Mapping[str, pd.DataFrame], unit: str, path: Path) -> st
 
 
 def backbones(apexes: Mapping[str, pd.DataFrame], unit: str, path: Path) -> str:
-    """Frequency backbone: |amplitude| against instantaneous frequency (Fig. 2)."""
+    """Draw the frequency backbone: |amplitude| against instantaneous frequency (Fig. 2).
+
+    Parameters
+    ----------
+    apexes : mapping of str to pandas.DataFrame
+        Method → the cell's apex table (columns ``kind``, ``k``, ``theta_true_deg``,
+        ``theta_est_deg``, ``e_pct``, ``f_true_hz``, ``f_est_hz``), the same true apexes
+        for every method.
+    unit : str
+        The unit (``trial_id/cluster``), named in the caption.
+    path : Path
+        Where to save the PNG.
+
+    Returns
+    -------
+    str
+        The figure's caption.
+    """
     fig, ax = plt.subplots(figsize=(8, 4))
     first = next(iter(apexes.values()))
     for kind, mk in (("max", "^"), ("min", "v")):
@@ -180,10 +287,19 @@ def backbones(apexes: Mapping[str, pd.DataFrame], unit: str, path: Path) -> str:
 
 
 def natural_frequency_key(signal: str) -> str:
-    """The metadata entry holding a signal's natural frequency (drawn as a dashed line).
+    """Return the metadata entry holding a signal's natural frequency (drawn as a dashed line).
 
-    ``f_<prefix>_hz`` with ``prefix`` the signal's name up to its first underscore
-    (``slider_mm`` → ``f_slider_hz``); for the truth angle, ``f_pendulum_hz``.
+    Parameters
+    ----------
+    signal : str
+        The signal's name: a ``Truth.signals`` key, or ``"angle_deg"`` for the truth
+        angle.
+
+    Returns
+    -------
+    str
+        ``f_<prefix>_hz`` with ``prefix`` the signal's name up to its first underscore
+        (``slider_mm`` → ``f_slider_hz``); for the truth angle, ``f_pendulum_hz``.
     """
     from .signals import ANGLE_SIGNAL
 
@@ -198,7 +314,7 @@ def signal_backbones(
     trial: str,
     path: Path,
 ) -> str:
-    """Frequency backbones of a trial's truth signals side by side (Figs. 2a and 2b).
+    """Draw the frequency backbones of a trial's truth signals side by side (Figs. 2a and 2b).
 
     Parameters
     ----------
@@ -212,6 +328,11 @@ def signal_backbones(
         The trial's id, for the caption.
     path : Path
         Where to save the PNG.
+
+    Returns
+    -------
+    str
+        The figure's caption.
     """
     from .signals import ANGLE_SIGNAL
 
@@ -244,7 +365,25 @@ def signal_backbones(
 
 
 def pose_errors(series: Mapping[str, pd.DataFrame], unit: str, path: Path) -> str:
-    """Orientation error of the estimated bone pose over time, per method (beyond the paper)."""
+    """Draw the orientation and position error of the estimated bone pose over time, per method.
+
+    Beyond the paper: its truth is an angle, not a bone pose.
+
+    Parameters
+    ----------
+    series : mapping of str to pandas.DataFrame
+        Method (``prefilter/estimator``) → the cell's stored series (columns ``time_s``,
+        ``orientation_err_deg``, ``position_err_mm``); methods without them are left out.
+    unit : str
+        The unit (``trial_id/cluster``), named in the caption.
+    path : Path
+        Where to save the PNG.
+
+    Returns
+    -------
+    str
+        The figure's caption.
+    """
     fig, axes = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
     for m, s in series.items():
         if "orientation_err_deg" in s:
@@ -263,7 +402,22 @@ def pose_errors(series: Mapping[str, pd.DataFrame], unit: str, path: Path) -> st
 
 
 def measure_by_method(cells: pd.DataFrame, measure: str, path: Path) -> str:
-    """Distribution of one cell measure over trials, one box per method."""
+    """Draw the distribution of one cell measure over trials, one box per method.
+
+    Parameters
+    ----------
+    cells : pandas.DataFrame
+        The cells table; ``ok`` rows with a finite ``measure`` are drawn.
+    measure : str
+        A measure column of the cells table, e.g. ``"rms_deg"``.
+    path : Path
+        Where to save the PNG.
+
+    Returns
+    -------
+    str
+        The figure's caption.
+    """
     ok = cells[(cells["status"] == "ok") & np.isfinite(cells[measure].astype(float))]
     methods = list(dict.fromkeys(ok["method"]))
     data = [ok.loc[ok["method"] == m, measure].astype(float).to_numpy() for m in methods]
@@ -284,7 +438,28 @@ def joint_angles(
     title: str,
     path: Path,
 ) -> str:
-    """True and estimated Cardan angles of a joint, one panel per angle, all methods."""
+    """Draw the true and estimated Cardan angles of a joint, one panel per angle, all methods.
+
+    Parameters
+    ----------
+    time_s : ndarray, shape (T,)
+        Frame times, s.
+    angles : mapping of str to tuple of ndarray
+        Method → ``(true_deg, est_deg)``, each (T, 3) Cardan angles in degrees
+        (:func:`~segpose.runner.joints.joint_series`); the first method's truth is
+        drawn.
+    sequence : str
+        The Cardan sequence (3 letters), labelling the panels.
+    title : str
+        The joint and trial, starting the caption.
+    path : Path
+        Where to save the PNG.
+
+    Returns
+    -------
+    str
+        The figure's caption.
+    """
     fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
     first = next(iter(angles.values()))[0]
     for i, ax in enumerate(axes):

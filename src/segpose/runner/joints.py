@@ -33,7 +33,7 @@ TRUE_Q = ("true_qx", "true_qy", "true_qz", "true_qw")
 
 
 def matrix_to_quaternion(rotations: np.ndarray) -> np.ndarray:
-    """Unit quaternions (x, y, z, w; scalar last as scipy) of rotation matrices (T, 3, 3).
+    """Convert rotation matrices (T, 3, 3) to unit quaternions (x, y, z, w; scalar last).
 
     Shepperd's method, vectorised: of the four algebraically equal formulas the one
     whose pivot (4x², 4y², 4z² = 1 + 2·R_ii − tr R, 4w² = 1 + tr R) is largest is used for
@@ -41,6 +41,16 @@ def matrix_to_quaternion(rotations: np.ndarray) -> np.ndarray:
     ``Rotation.from_matrix`` (to rounding; tested), at a third of its cost on a 30 s
     series, where it was the largest bookkeeping cost of a cell. ``q`` and ``−q`` are the
     same rotation; the sign is the pivot's (positive).
+
+    Parameters
+    ----------
+    rotations : ndarray, shape (T, 3, 3)
+        Proper rotation matrices, all finite (see :func:`quaternion_columns` for NaN).
+
+    Returns
+    -------
+    ndarray, shape (T, 4)
+        Unit quaternions, columns x, y, z, w (scalar last, as scipy).
     """
     R = np.asarray(rotations, dtype=np.float64)
     d = np.stack((R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]), axis=1)
@@ -68,7 +78,21 @@ def matrix_to_quaternion(rotations: np.ndarray) -> np.ndarray:
 
 
 def quaternion_columns(rotations: np.ndarray, names: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """Rotation matrices (T, 3, 3) as four quaternion columns, NaN where undefined."""
+    """Convert rotation matrices (T, 3, 3) to four quaternion columns, NaN where undefined.
+
+    Parameters
+    ----------
+    rotations : ndarray, shape (T, 3, 3)
+        Rotation matrices, NaN where the rotation is undefined.
+    names : tuple of str
+        The four column names, in the order x, y, z, w (e.g. :data:`BONE_Q`).
+
+    Returns
+    -------
+    dict of str to ndarray
+        Column name → (T,) quaternion component (:func:`matrix_to_quaternion`), NaN in
+        frames whose rotation has a non-finite entry.
+    """
     q = np.full((rotations.shape[0], 4), np.nan)
     ok = np.isfinite(rotations).all(axis=(1, 2))
     if ok.any():
@@ -93,7 +117,26 @@ def _match(clusters: list[str], pattern: str) -> str | None:
 def joint_series(
     prox: pd.DataFrame, dist: pd.DataFrame, sequence: str
 ) -> tuple[np.ndarray, np.ndarray]:
-    """True and estimated Cardan angles (T, 3) in degrees of the joint between two cells."""
+    """Compute the true and estimated Cardan angles of the joint between two cells.
+
+    Parameters
+    ----------
+    prox : pandas.DataFrame
+        The proximal cell's stored series, with the :data:`BONE_Q` and :data:`TRUE_Q`
+        quaternion columns.
+    dist : pandas.DataFrame
+        The distal cell's stored series (same frames and columns).
+    sequence : str
+        Cardan sequence, 3 letters of xyz, as scipy (upper case: intrinsic).
+
+    Returns
+    -------
+    true_deg : ndarray, shape (T, 3)
+        Cardan angles of the true joint rotation ``R_pᵀ · R_d``, deg, in the order of
+        ``sequence``; NaN where a pose is undefined.
+    est_deg : ndarray, shape (T, 3)
+        The same for the estimated bone poses.
+    """
     from ..kinematics import cardan_angles, joint_rotation
 
     est = joint_rotation(_matrices(prox, BONE_Q), _matrices(dist, BONE_Q))
@@ -102,7 +145,29 @@ def joint_series(
 
 
 def joints_table(cells: pd.DataFrame, plan: dict[str, Any], store: CellStore) -> pd.DataFrame:
-    """One row per joint × trial × method: RMS and maximum error of each Cardan angle (deg)."""
+    """Build the joints table: RMS and maximum error of each Cardan angle (deg).
+
+    Parameters
+    ----------
+    cells : pandas.DataFrame
+        The cells table; its ``ok`` rows are grouped by ``trial_id`` and ``method``
+        (columns ``cluster``, ``key``, ``trial`` and ``cell`` are used).
+    plan : dict
+        The run's plan; its ``joints`` entries (``name``, ``proximal``, ``distal``
+        patterns, ``sequence``) declare the joints.
+    store : CellStore
+        The cell store the cells' series are read from.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per joint × trial × method where each pattern matches exactly one
+        cluster and both cells stored bone quaternions; columns joint, trial,
+        trial_id, method, cell_proximal, cell_distal, sequence, n_frames (frames with
+        all three errors defined), then for each axis letter ``a`` of the sequence
+        ``rms_<a>_deg``, ``max_<a>_deg`` (error wrapped to (−180, 180]) and
+        ``range_true_<a>_deg`` (peak-to-peak of the true angle).
+    """
     rows = []
     ok = cells[cells["status"] == "ok"]
     for spec in plan.get("joints", []):

@@ -25,7 +25,24 @@ _ENV = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?::-([^}]*))?\}")
 
 
 def is_vector_param(cls: type[Component], name: str) -> bool:
-    """True if parameter ``name`` of ``cls`` takes a sequence as one value (see the grid rule)."""
+    """Tell whether parameter ``name`` of ``cls`` takes a sequence as one value (the grid rule).
+
+    The first argument, ``cls``, is the plugin class (a subclass of
+    :class:`~segpose.base.Component`) whose ``__init__`` signature is inspected
+    (numpydoc does not list a first argument named ``cls`` among the parameters).
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name.
+
+    Returns
+    -------
+    bool
+        True if the parameter's default is a list or tuple, or its annotation names a
+        sequence or array type (sequence, list, tuple, ArrayLike, ndarray, iterable);
+        False otherwise, or if ``cls`` has no such parameter.
+    """
     try:
         p = inspect.signature(cls.__init__).parameters[name]
     except (KeyError, TypeError, ValueError):
@@ -41,14 +58,14 @@ def is_vector_param(cls: type[Component], name: str) -> bool:
 def expand_grid(
     params: Mapping[str, Any], vector_params: frozenset[str] = frozenset()
 ) -> list[dict]:
-    """All grid points of ``params``: the Cartesian product of its list-valued entries.
+    """Expand ``params`` into its grid points: the Cartesian product of its list-valued entries.
 
     Parameters
     ----------
     params : mapping
         Parameter values; a list is a set of alternatives, except for the names in
         ``vector_params`` whose values are sequences: there only a list of lists is a grid.
-    vector_params : frozenset of str
+    vector_params : frozenset of str, default frozenset()
         Parameters that take a sequence as one value.
 
     Returns
@@ -71,7 +88,23 @@ def expand_grid(
 
 
 def expand_env(value: str) -> str:
-    """Replace ``${VAR}`` and ``${VAR:-default}`` by the environment's value (or the default)."""
+    """Replace ``${VAR}`` and ``${VAR:-default}`` by the environment's value (or the default).
+
+    Parameters
+    ----------
+    value : str
+        A string, e.g. a path parameter such as ``"${SEGPOSE_DATA}/trial.c3d"``.
+
+    Returns
+    -------
+    str
+        ``value`` with every reference replaced.
+
+    Raises
+    ------
+    KeyError
+        Naming the variable, if ``${VAR}`` (without a default) is not set.
+    """
 
     def sub(m: re.Match[str]) -> str:
         got = os.environ.get(m.group(1))

@@ -5,12 +5,12 @@ prefilter with every (cluster, estimator) cell still to compute. The prefilter r
 once on all the trial's markers; each estimator then sees its cluster of the
 prefiltered markers.
 
-The angle convention
---------------------
-Where the truth is an angle ``θ(t)`` about a lab axis ``a`` (the pendulum's
-encoder), the estimated angle is measured, as in the paper (section 2.1: the
-rotation "multiplied by the rotation ... in the rest position"), from a
-reference frame ``r``::
+Notes
+-----
+The angle convention: where the truth is an angle ``θ(t)`` about a lab axis ``a``
+(the pendulum's encoder), the estimated angle is measured, as in the paper
+(section 2.1: the rotation "multiplied by the rotation ... in the rest position"),
+from a reference frame ``r``::
 
     θ_est(t) = θ(r) + planar_angle(R(t) · R(r)ᵀ, a)
 
@@ -73,13 +73,19 @@ _CONTROLLER: tuple[int, Any] | None = None
 
 
 def single_threaded() -> contextlib.AbstractContextManager[Any]:
-    """BLAS/OpenMP limited to one thread (threadpoolctl), on every executor alike.
+    """Limit BLAS/OpenMP to one thread (threadpoolctl), on every executor alike.
 
     N workers then use N cores instead of oversubscribing them, and every executor runs
     the linear algebra with the same thread count, one condition of bit-identical
     results. A no-op when threadpoolctl is not installed. The library discovery (about
     2 ms, once per group before) is cached per process and redone only after new
     modules were imported (they may have loaded another native library).
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        A context manager: inside its ``with`` block the native thread pools are
+        limited to one thread (a :func:`contextlib.nullcontext` without threadpoolctl).
     """
     global _CONTROLLER
     try:
@@ -95,6 +101,25 @@ def load_plugin_module(spec: str) -> Any:
     """Import a plugin module (a dotted name, or a path to a ``.py`` file) and register it.
 
     Used by ``segpose run --plugin`` for local, unpublished plugins; idempotent.
+
+    Parameters
+    ----------
+    spec : str
+        A dotted module name (imported from ``sys.path``, then from the current
+        directory), or a path to a ``.py`` file (anything ending in ``.py`` or holding
+        a path separator), imported under its stem.
+
+    Returns
+    -------
+    module
+        The imported module, whose plugins are now registered (origin ``spec``).
+
+    Raises
+    ------
+    PluginError
+        If the named module cannot be imported.
+    DataError
+        If the ``.py`` file cannot be imported.
     """
     if spec.endswith(".py") or "/" in spec or "\\" in spec:
         path = Path(spec).resolve()
@@ -127,7 +152,14 @@ def load_plugin_module(spec: str) -> Any:
 
 
 def ensure_plugins(modules: tuple[str, ...]) -> None:
-    """Register the local plugin modules in this process (workers call it before each task)."""
+    """Register the local plugin modules in this process (workers call it before each task).
+
+    Parameters
+    ----------
+    modules : tuple of str
+        Plugin module specs (see :func:`load_plugin_module`); each is loaded once per
+        process and registry (again after the registry is reset).
+    """
     reg = id(get_registry())  # a reset registry (reset_registry) needs the modules again
     for m in modules:
         if (reg, m) not in _LOADED:
@@ -137,7 +169,19 @@ def ensure_plugins(modules: tuple[str, ...]) -> None:
 
 @dataclass(frozen=True)
 class Settings:
-    """Analysis settings shared by every cell of an experiment."""
+    """Analysis settings shared by every cell of an experiment.
+
+    Parameters
+    ----------
+    reference_frame : int or None, default None
+        The experiment's ``reference_frame``: the frame the estimated angle and the
+        bone calibration are measured from; None: the first frame where the pose and
+        every truth of the cell are defined.
+    periods : {"centred", "consecutive"}, default "centred"
+        The reading of eq. 8.
+    plugin_modules : tuple of str, default ()
+        Local plugin modules each worker registers before a task.
+    """
 
     reference_frame: int | None = None
     periods: str = "centred"
@@ -146,7 +190,17 @@ class Settings:
 
 @dataclass(frozen=True)
 class CellJob:
-    """One cell of a group: the cell and its estimator (plugin name and parameters)."""
+    """One cell of a group: the cell and its estimator (plugin name and parameters).
+
+    Parameters
+    ----------
+    cell : Cell
+        The cell to compute.
+    estimator : str
+        The estimator's registry name.
+    estimator_params : dict
+        Its parameters (the spec's resolved parameters).
+    """
 
     cell: Cell
     estimator: str
@@ -155,7 +209,23 @@ class CellJob:
 
 @dataclass(frozen=True)
 class GroupTask:
-    """One trial × one prefilter, with the cells to compute on the prefiltered trial."""
+    """One trial × one prefilter, with the cells to compute on the prefiltered trial.
+
+    Parameters
+    ----------
+    trial : Trial
+        The trial, as the dataset generated it.
+    prefilter : str
+        The prefilter's registry name.
+    prefilter_params : dict
+        Its parameters.
+    jobs : tuple of CellJob
+        The cells of this trial and prefilter still to compute.
+    settings : Settings
+        The experiment's analysis settings.
+    seed : int
+        Seed of NumPy's global generator for the prefilter run (:func:`group_seed`).
+    """
 
     trial: Trial
     prefilter: str
@@ -167,7 +237,34 @@ class GroupTask:
 
 @dataclass
 class CellOutcome:
-    """The result of one cell: status, scalar measures, apexes and series."""
+    """The result of one cell: status, scalar measures, apexes and series.
+
+    Parameters
+    ----------
+    cell : Cell
+        The cell.
+    status : {"ok", "failed"}
+        Whether the cell was computed.
+    error : str, default ""
+        A failure's message (``"<where>: <ExceptionType>: <message>"``).
+    seconds : float, default 0.0
+        Numerical work of the cell (estimator and analysis), s.
+    prefilter_seconds : float, default 0.0
+        Time of the group's prefilter run, s (shared by its cells).
+    summary : dict of str to float, default {}
+        Scalar measures: :data:`ANGLE_MEASURES`, :data:`POSE_MEASURES` (NaN where they
+        do not apply), ``n_frames``, ``n_valid_frames``, ``reference_frame`` and the
+        other summary entries of :func:`segpose.analysis.compare_angle`.
+    apexes : pandas.DataFrame or None, default None
+        The per-true-apex table of the angle comparison (columns
+        :data:`~segpose.analysis.APEX_COLUMNS`), None without an angle truth.
+    series : mapping of str to ndarray or None, default None
+        Column name → (T,) array: ``time_s`` and, where they apply, ``true_deg``,
+        ``est_deg``, ``orientation_err_deg``, ``position_err_mm`` and the bone and
+        true quaternion columns.
+    detail : str, default ""
+        The traceback of a failure that is not a segpose error, for the log.
+    """
 
     cell: Cell
     status: str  # "ok" or "failed"
@@ -182,7 +279,22 @@ class CellOutcome:
 
 
 def load_trials(plugin: str, params: dict[str, Any], settings: Settings) -> list[Trial]:
-    """All trials of one dataset spec (run on a worker; any exception propagates)."""
+    """Generate all trials of one dataset spec (run on a worker; any exception propagates).
+
+    Parameters
+    ----------
+    plugin : str
+        The dataset's registry name.
+    params : dict
+        Its resolved parameters.
+    settings : Settings
+        The analysis settings (their ``plugin_modules`` are registered first).
+
+    Returns
+    -------
+    list of Trial
+        The dataset's trials, in the order it yields them.
+    """
     ensure_plugins(settings.plugin_modules)
     ds = get_registry().create("dataset", plugin, **params)
     with single_threaded():
@@ -195,6 +307,21 @@ class LoadTask:
 
     ``label`` and ``key_base`` name and key its trials (:mod:`segpose.runner.signals`);
     trials whose key is in ``skip`` (already stored) are not analysed again.
+
+    Parameters
+    ----------
+    plugin : str
+        The dataset's registry name.
+    params : dict
+        Its resolved parameters.
+    settings : Settings
+        The analysis settings (``periods`` is the eq. 8 reading of the analyses).
+    label : str
+        The dataset's label.
+    key_base : str
+        :func:`~segpose.runner.signals.trial_key_base` of the dataset spec.
+    skip : frozenset of str, default frozenset()
+        Trial keys already stored.
     """
 
     plugin: str
@@ -207,7 +334,18 @@ class LoadTask:
 
 @dataclass
 class LoadResult:
-    """The trials of one dataset spec and the new records of their truth signals."""
+    """The trials of one dataset spec and the new records of their truth signals.
+
+    Parameters
+    ----------
+    trials : list of Trial
+        The dataset's trials.
+    records : list of dict
+        One record per trial not skipped: ``key``, ``trial_id``, ``dataset`` and the
+        entries of :func:`~segpose.runner.signals.analyse_trial`.
+    seconds : float, default 0.0
+        Time of the generation and signal analysis (numerical work), s.
+    """
 
     trials: list[Trial]
     records: list[dict[str, Any]]
@@ -215,7 +353,18 @@ class LoadResult:
 
 
 def load_and_analyse(task: LoadTask) -> LoadResult:
-    """Generate the trials of ``task`` and analyse every truth signal of each, once."""
+    """Generate the trials of ``task`` and analyse every truth signal of each, once.
+
+    Parameters
+    ----------
+    task : LoadTask
+        The dataset spec and how to key its trials.
+
+    Returns
+    -------
+    LoadResult
+        The trials and the records of those whose key is not in ``task.skip``.
+    """
     from .cells import trial_ids
     from .signals import analyse_trial, trial_key
 
@@ -248,7 +397,33 @@ def _reference_frame(valid: np.ndarray, requested: int | None, source: str | Non
 def estimated_angle(
     pose: PoseSeries, truth_deg: np.ndarray, axis: np.ndarray, reference_frame: int | None = None
 ) -> tuple[np.ndarray, int]:
-    """The estimated angle series and the reference frame used (see the module docs)."""
+    """Compute the estimated angle series and the reference frame used (see the module docs).
+
+    Parameters
+    ----------
+    pose : PoseSeries
+        The estimator's output for the cluster, T frames.
+    truth_deg : ndarray, shape (T,)
+        The true angle θ(t), deg, NaN where missing.
+    axis : ndarray, shape (3,)
+        The lab axis the angle is measured about (unit vector, right-hand rule).
+    reference_frame : int, optional
+        The reference frame ``r``; default: the first frame where both the pose and
+        the truth are defined.
+
+    Returns
+    -------
+    angle_deg : ndarray, shape (T,)
+        The estimated angle θ_est(t) = θ(r) + planar_angle(R(t) · R(r)ᵀ, a), deg, NaN
+        where the pose is undefined.
+    reference_frame : int
+        The frame ``r`` used.
+
+    Raises
+    ------
+    DataError
+        If the requested frame has no pose or no truth, or no frame has both.
+    """
     from ..kinematics import planar_angle
 
     valid = pose.valid & np.isfinite(truth_deg)
@@ -275,12 +450,35 @@ def compute_cell(
 ) -> CellOutcome:
     """Estimate one cluster's pose and score it against the trial's truth.
 
-    ``cache`` (one dict per group) keeps what does not depend on the estimate (the
-    true poses' quaternion columns) across the group's cells. The outcome's
-    ``seconds`` is the numerical work: the estimator and the analysis
+    The outcome's ``seconds`` is the numerical work: the estimator and the analysis
     (:mod:`segpose.analysis`, :mod:`segpose.kinematics`), not the bookkeeping.
-
     Raises whatever the plugins or the analysis raise (the caller records it).
+
+    Parameters
+    ----------
+    trial : Trial
+        The trial as generated: its truth is the reference.
+    prefiltered : Trial
+        The same trial with the prefiltered markers: the estimator sees the cell's
+        cluster of these.
+    job : CellJob
+        The cell and its estimator.
+    settings : Settings
+        The reference frame and eq. 8 reading.
+    cache : dict, optional
+        One dict per group that keeps what does not depend on the estimate (the true
+        poses' quaternion columns) across the group's cells; default: a new one.
+
+    Returns
+    -------
+    CellOutcome
+        Status ``ok``, with the summary measures, the apexes (angle truth) and the
+        series.
+
+    Raises
+    ------
+    DataError
+        If the estimator returns no valid pose, or no usable reference frame exists.
     """
     from ..analysis import compare_angle, pose_errors
     from ..kinematics import bone_pose
@@ -359,7 +557,23 @@ def _failed(cell: Cell, exc: BaseException, seconds: float = 0.0, where: str = "
 
 
 def run_group(task: GroupTask) -> list[CellOutcome]:
-    """Compute every cell of ``task`` (see :func:`_run_group`), single-threaded."""
+    """Compute every cell of ``task``, single-threaded.
+
+    The prefilter runs once (NumPy's global generator seeded with ``task.seed``), then
+    each cell with the generator seeded from the cell's seed, so a plugin that
+    (wrongly) draws from it still gives the same result on every executor.
+
+    Parameters
+    ----------
+    task : GroupTask
+        One trial × one prefilter and the cells to compute.
+
+    Returns
+    -------
+    list of CellOutcome
+        One outcome per job, in order; a failure (of the prefilter: every cell) is
+        recorded in its outcome, never raised.
+    """
     with single_threaded():
         return _run_group(task)
 
@@ -394,5 +608,20 @@ def _run_group(task: GroupTask) -> list[CellOutcome]:
 
 
 def group_seed(experiment_seed: int, trial_id: str, prefilter: str) -> int:
-    """Seed of a (trial, prefilter) group's prefilter run."""
+    """Return the seed of a (trial, prefilter) group's prefilter run.
+
+    Parameters
+    ----------
+    experiment_seed : int
+        The experiment's seed.
+    trial_id : str
+        The trial component of the group's cell names.
+    prefilter : str
+        The prefilter's label.
+
+    Returns
+    -------
+    int
+        ``derive_seed(experiment_seed, "group\\x00<trial_id>\\x00<prefilter>")``, 32 bits.
+    """
     return derive_seed(experiment_seed, f"group\x00{trial_id}\x00{prefilter}")

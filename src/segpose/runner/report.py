@@ -48,7 +48,20 @@ def _fmt(v: Any) -> str:
 
 
 def to_markdown(df: pd.DataFrame) -> str:
-    """A GitHub Markdown table of ``df`` (no index)."""
+    """Format ``df`` as a GitHub Markdown table (no index).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The table; floats are shown with 4 significant digits (3 in exponent form
+        below 1e-3 or from 1e5), NaN and inf as "–", booleans as yes/no.
+
+    Returns
+    -------
+    str
+        The Markdown lines (header, separator, one line per row; ``|`` in cells
+        escaped), ending with a newline.
+    """
     cols = [str(c) for c in df.columns]
     lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
     for row in df.itertuples(index=False):
@@ -74,7 +87,22 @@ def _tex(s: str) -> str:
 
 
 def to_latex(df: pd.DataFrame, caption: str = "") -> str:
-    """A LaTeX ``table`` (booktabs) of ``df``, text escaped."""
+    """Format ``df`` as a LaTeX ``table`` (booktabs), text escaped.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The table (values formatted as in :func:`to_markdown`, no index).
+    caption : str, default ""
+        The table's caption; none if empty.
+
+    Returns
+    -------
+    str
+        A ``table`` environment with a left-aligned ``tabular`` (``\\toprule``,
+        ``\\midrule``, ``\\bottomrule``: needs the booktabs package), ending with a
+        newline.
+    """
     spec = "l" * len(df.columns)
     lines = [
         r"\begin{table}[ht]",
@@ -94,14 +122,41 @@ def to_latex(df: pd.DataFrame, caption: str = "") -> str:
 
 
 def write_tables(df: pd.DataFrame, folder: Path, name: str, caption: str) -> None:
-    """Write ``name.md``, ``name.tex`` and ``name.csv`` in ``folder``."""
+    """Write ``name.md``, ``name.tex`` and ``name.csv`` in ``folder``.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The table.
+    folder : Path
+        The folder to write into (must exist).
+    name : str
+        The files' stem.
+    caption : str
+        The caption, above the Markdown table and in the LaTeX ``\\caption``.
+    """
     (folder / f"{name}.md").write_text(f"{caption}\n\n" + to_markdown(df), encoding="utf-8")
     (folder / f"{name}.tex").write_text(to_latex(df, caption), encoding="utf-8")
     df.to_csv(folder / f"{name}.csv", index=False)
 
 
 def methods_table(cells: pd.DataFrame) -> pd.DataFrame:
-    """Mean (and SD over trials) of each measure per dataset pool, cluster and method."""
+    """Compute the mean (and SD over trials) of each measure per dataset pool, cluster and method.
+
+    Parameters
+    ----------
+    cells : pandas.DataFrame
+        The cells table; only ``ok`` rows count.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per pool (dataset without its seed, × cluster) and method: columns
+        ``trial/cluster`` (the pool, or the trial's own name when the pool has one
+        trial), ``method``, ``cells``, then each of :data:`SUMMARY_MEASURES` with a
+        finite value (its mean) and, for groups of more than one cell, ``<measure>_sd``
+        (SD, ddof 1).
+    """
     ok = cells[cells["status"] == "ok"]
     measures = [m for m in SUMMARY_MEASURES if np.isfinite(ok[m].astype(float)).any()]
     rows = []
@@ -273,7 +328,24 @@ def _joint_figures(
 
 
 def build_report(out: str | Path) -> Path:
-    """Write ``report.md``, ``tables/`` and ``figures/`` of output directory ``out``."""
+    """Write ``report.md``, ``tables/`` and ``figures/`` of output directory ``out``.
+
+    Parameters
+    ----------
+    out : str or Path
+        An output directory of ``segpose run`` (its plan, store and tables; the tables
+        are rebuilt first if ``cells.parquet`` is missing).
+
+    Returns
+    -------
+    Path
+        The report written, ``<out>/report.md``.
+
+    Raises
+    ------
+    MissingResultsError
+        If the directory holds no plan.
+    """
     from . import figures as F
 
     out = Path(out)

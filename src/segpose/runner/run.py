@@ -42,7 +42,24 @@ Progress = Callable[[CellOutcome, int, int], None]
 
 @dataclass
 class RunResult:
-    """What a run did: the planned cells, how many were computed or skipped, the failures."""
+    """What a run did: the planned cells, how many were computed or skipped, the failures.
+
+    Parameters
+    ----------
+    out : Path
+        The output directory.
+    cells : list of Cell
+        Every planned cell, in plan order.
+    computed : int, default 0
+        Cells computed by this run (including those that failed).
+    skipped : int, default 0
+        Cells already stored with status ``ok`` and the same key, not recomputed.
+    failed : list of tuple of str, default []
+        ``(cell name, error message)`` of each cell that failed.
+    seconds : float, default 0.0
+        Wall time of the run, s (loading, planning and computing; tables and report
+        excluded).
+    """
 
     out: Path
     cells: list[Cell]
@@ -86,6 +103,20 @@ def write_plan(
 
     ``segpose report`` rebuilds everything from it and the store, without the
     experiment's data files or plugins.
+
+    Parameters
+    ----------
+    out : Path
+        The output directory (must exist); the file is written atomically.
+    experiment : Experiment
+        The experiment: its name, description, seed, specs (datasets with their
+        ``pool`` label, the label without the seed), methods, ``[compare]``,
+        ``[report]`` and joints are recorded.
+    cells : sequence of Cell
+        The planned cells, in order.
+    trials : sequence of dict, default ()
+        One record per loaded trial (``trial_id``, ``dataset_index``, ``dataset``,
+        ``trial``, ``key``), in order.
     """
     plan = {
         "experiment": experiment.name,
@@ -156,14 +187,23 @@ def run_experiment(
         Number of local processes or LocalCluster workers (default: cores).
     scheduler : str, optional
         Address of an existing Dask scheduler (implies ``executor="dask"``).
-    force : bool
+    force : bool, default False
         Recompute every cell, even those already stored.
-    plugin_modules : sequence of str
+    plugin_modules : sequence of str, default ()
         Local plugin modules (names or ``.py`` paths) to register in every worker.
     progress : callable, optional
-        Called after each stored cell.
-    report : bool
+        Called after each stored cell as ``progress(outcome, done, total)``.
+    report : bool, default True
         Also build ``report.md`` with its tables and figures.
+
+    Returns
+    -------
+    RunResult
+        The planned cells, the numbers computed and skipped, the failures and the
+        run's wall time. The directory then holds ``plan.json``, ``manifest.json``,
+        ``experiment.toml``, the store, the tables (``cells``, ``apexes``,
+        ``comparisons``, and ``joints``, ``trials``, ``signals`` when they apply) and,
+        with ``report``, the report.
     """
     from .report import build_report
     from .tables import build_tables

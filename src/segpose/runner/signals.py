@@ -43,13 +43,41 @@ FREQUENCY_METADATA = ("f_pendulum_hz", "f_slider_hz", "frequency_ratio")
 
 
 def trial_key_base(fingerprint: Mapping[str, Any], periods: str) -> str:
-    """The part of a trial key shared by every trial of one dataset spec."""
+    """Return the part of a trial key shared by every trial of one dataset spec.
+
+    Parameters
+    ----------
+    fingerprint : mapping
+        The dataset spec's :func:`~segpose.runner.cells.spec_fingerprint` (plugin,
+        parameters, version, data files).
+    periods : str
+        The experiment's reading of eq. 8.
+
+    Returns
+    -------
+    str
+        The SHA-256 hex digest (64 digits) of the fingerprint, the eq. 8 reading and
+        segpose's version.
+    """
     payload = {"dataset": fingerprint, "segpose": __version__, "periods": periods}
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()
 
 
 def trial_key(base: str, trial_id: str) -> str:
-    """The hex key (32 digits) of the trial ``trial_id`` of a dataset (see module docs)."""
+    """Return the hex key (32 digits) of the trial ``trial_id`` of a dataset (see module docs).
+
+    Parameters
+    ----------
+    base : str
+        The dataset's :func:`trial_key_base`.
+    trial_id : str
+        The trial component of its cell names (:func:`~segpose.runner.cells.trial_ids`).
+
+    Returns
+    -------
+    str
+        The first 32 hex digits of SHA-256(``"<base>\\x00<trial_id>"``).
+    """
     return hashlib.sha256(f"{base}\x00{trial_id}".encode()).hexdigest()[:32]
 
 
@@ -71,7 +99,7 @@ def _jsonable(value: Any) -> Any:
 
 
 def analyse_signal(time_s: np.ndarray, signal: np.ndarray, periods: str) -> dict[str, Any]:
-    """Apexes and eq. 8 frequencies of one reference signal.
+    """Find the apexes and eq. 8 frequencies of one reference signal.
 
     Parameters
     ----------
@@ -105,7 +133,14 @@ def analyse_signal(time_s: np.ndarray, signal: np.ndarray, periods: str) -> dict
 
 
 def analyse_trial(trial: Trial, periods: str) -> dict[str, Any]:
-    """The truth angle and every truth signal of ``trial``, analysed (see module docs).
+    """Analyse the truth angle and every truth signal of ``trial`` (see module docs).
+
+    Parameters
+    ----------
+    trial : Trial
+        The trial; its markers' frame times are the signals' times.
+    periods : {"centred", "consecutive"}
+        The reading of eq. 8 (the experiment's ``periods``).
 
     Returns
     -------
@@ -129,7 +164,19 @@ def analyse_trial(trial: Trial, periods: str) -> dict[str, Any]:
 
 
 def apex_frame(analysis: Mapping[str, Any]) -> pd.DataFrame:
-    """The apex table of one analysed signal (empty, with the columns, if none)."""
+    """Return the apex table of one analysed signal.
+
+    Parameters
+    ----------
+    analysis : mapping
+        One :func:`analyse_signal` result (as stored in a trial record).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns :data:`SIGNAL_APEX_COLUMNS`, one row per apex; empty (with the
+        columns) if the analysis has no apex.
+    """
     data = analysis.get("apexes")
     if not data:
         return pd.DataFrame(
@@ -139,30 +186,73 @@ def apex_frame(analysis: Mapping[str, Any]) -> pd.DataFrame:
 
 
 class TrialStore:
-    """Read and write the trial records (``trials/<key>.json``) of an output directory."""
+    """Read and write the trial records (``trials/<key>.json``) of an output directory.
+
+    Parameters
+    ----------
+    out : str or Path
+        The output directory; the records live in its ``trials`` folder (created on
+        the first write).
+    """
 
     def __init__(self, out: str | Path) -> None:
         self.dir = Path(out) / TRIALS_DIR
 
     def path(self, key: str) -> Path:
-        """Where the record of trial ``key`` lives."""
+        """Return where the record of trial ``key`` lives.
+
+        Parameters
+        ----------
+        key : str
+            The trial's key (:func:`trial_key`).
+
+        Returns
+        -------
+        Path
+            ``<out>/trials/<key>.json``.
+        """
         return self.dir / f"{key}.json"
 
     def keys(self) -> frozenset[str]:
-        """Keys of every stored record (from the file names: no file is read)."""
+        """Return the keys of every stored record (from the file names: no file is read).
+
+        Returns
+        -------
+        frozenset of str
+            The stems of the ``trials/*.json`` files; empty if the folder is absent.
+        """
         if not self.dir.is_dir():
             return frozenset()
         return frozenset(p.stem for p in self.dir.glob("*.json"))
 
     def write(self, record: Mapping[str, Any]) -> None:
-        """Store one record atomically (temporary file + ``os.replace``)."""
+        """Store one record atomically (temporary file + ``os.replace``).
+
+        Parameters
+        ----------
+        record : mapping
+            A trial record (JSON-able, NaN allowed) with its ``key``, as built by
+            :func:`~segpose.runner.pipeline.load_and_analyse`.
+        """
         from .store import atomic_write_text
 
         self.dir.mkdir(parents=True, exist_ok=True)
         atomic_write_text(self.path(str(record["key"])), json.dumps(record, allow_nan=True))
 
     def read(self, key: str) -> dict[str, Any] | None:
-        """The record of ``key``, or None if absent or unreadable."""
+        """Read the record of ``key``.
+
+        Parameters
+        ----------
+        key : str
+            The trial's key.
+
+        Returns
+        -------
+        dict or None
+            The stored record, or None if absent, unreadable, or stored under
+            another key.
+        """
         try:
             rec: dict[str, Any] = json.loads(self.path(key).read_text(encoding="utf-8"))
         except (OSError, ValueError):
@@ -173,11 +263,23 @@ class TrialStore:
 def trials_tables(
     out: str | Path, planned: Sequence[Mapping[str, Any]]
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """``trials`` (one row per planned trial) and ``signals`` (one row per apex) tables.
+    """Build the ``trials`` (one row per planned trial) and ``signals`` (one row per apex) tables.
 
-    ``trials``: trial_id, dataset, trial, key, status (``ok`` or ``missing``), signals
-    (names, comma separated), ``dominant_hz.<signal>`` and the trial's scalar metadata
-    as ``meta.<name>``. ``signals``: trial_id, signal, then :data:`SIGNAL_APEX_COLUMNS`.
+    Parameters
+    ----------
+    out : str or Path
+        The output directory holding the trial records.
+    planned : sequence of mapping
+        The plan's ``trials``: ``trial_id``, ``dataset``, ``trial`` and ``key`` of each.
+
+    Returns
+    -------
+    trials : pandas.DataFrame
+        Columns trial_id, dataset, trial, key, status (``ok`` or ``missing``), signals
+        (names, comma separated), ``dominant_hz.<signal>`` and the trial's scalar
+        metadata as ``meta.<name>`` (as text where its type differs between trials).
+    signals : pandas.DataFrame
+        Columns trial_id, signal, then :data:`SIGNAL_APEX_COLUMNS`.
     """
     store = TrialStore(out)
     rows: list[dict[str, Any]] = []
@@ -220,10 +322,30 @@ def trials_tables(
 def signal_figures(
     plan: dict[str, Any], out: Path, cells: pd.DataFrame, figs: Path, captions: dict[str, str]
 ) -> list[str]:
-    """The report's Fig. 2a+b section: the report trial's truth-signal backbones and frequencies.
+    """Write the report's Fig. 2a+b section: the report trial's truth-signal backbones.
 
-    Returns the Markdown lines (and draws the figure into ``figs``, its caption into
-    ``captions``); nothing when the plan has no trials or the trial has no record.
+    The section gives the trial's natural frequencies (from its metadata), the dominant
+    frequency of each truth signal, and a figure of their frequency backbones.
+
+    Parameters
+    ----------
+    plan : dict
+        The run's plan; its ``trials`` and ``report.trial`` (default: the first trial
+        with an ``ok`` cell, else the first planned trial) choose the trial.
+    out : Path
+        The output directory holding the trial records.
+    cells : pandas.DataFrame
+        The cells table (its ``status`` and ``trial_id`` columns).
+    figs : Path
+        Folder the figure is drawn into (``signal_backbones__<trial>.png``).
+    captions : dict of str to str
+        Figure file name → caption; the new figure's caption is added to it.
+
+    Returns
+    -------
+    list of str
+        The Markdown lines of the section; empty when the plan has no trials or the
+        trial has no record.
     """
     from . import figures as F
     from .report import _fmt

@@ -50,7 +50,15 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
 
 
 def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (temporary file + ``os.replace``)."""
+    """Write ``text`` to ``path`` atomically (temporary file + ``os.replace``).
+
+    Parameters
+    ----------
+    path : Path
+        The file to write (replaced if it exists); its folder must exist.
+    text : str
+        The content, written as UTF-8.
+    """
     _atomic_write_bytes(path, text.encode("utf-8"))
 
 
@@ -63,7 +71,13 @@ def _jsonable(v: Any) -> Any:
 
 
 class CellStore:
-    """Read and write finished cells under an output directory."""
+    """Read and write finished cells under an output directory.
+
+    Parameters
+    ----------
+    out : str or Path
+        The output directory; its ``store`` and ``series`` folders are created.
+    """
 
     #: Records kept in memory after :meth:`write` (so that the tables built at the end of a
     #: run do not read them back); bounded, so that huge matrices do not fill the memory.
@@ -76,15 +90,45 @@ class CellStore:
         (self.out / SERIES_DIR).mkdir(parents=True, exist_ok=True)
 
     def json_path(self, key: str) -> Path:
-        """Where the JSON of the cell with ``key`` lives."""
+        """Return where the JSON of the cell with ``key`` lives.
+
+        Parameters
+        ----------
+        key : str
+            The cell key.
+
+        Returns
+        -------
+        Path
+            ``<out>/store/<key>.json``.
+        """
         return self.out / STORE_DIR / f"{key}.json"
 
     def series_path(self, key: str) -> Path:
-        """Where the series of the cell with ``key`` lives."""
+        """Return where the series of the cell with ``key`` lives.
+
+        Parameters
+        ----------
+        key : str
+            The cell key.
+
+        Returns
+        -------
+        Path
+            ``<out>/series/<key>.arrow``.
+        """
         return self.out / SERIES_DIR / f"{key}{SERIES_SUFFIX}"
 
     def write(self, outcome: CellOutcome) -> None:
-        """Store one finished cell (series first, then the JSON that marks it done)."""
+        """Store one finished cell (series first, then the JSON that marks it done).
+
+        Parameters
+        ----------
+        outcome : CellOutcome
+            The cell's outcome: its series (if any) go to an Arrow IPC file; its
+            status, error, timings, summary and apexes to the JSON record, which is
+            also kept in memory (up to :attr:`MAX_CACHED` records).
+        """
         key = outcome.cell.key
         series_rel = None
         if outcome.series is not None:
@@ -122,7 +166,20 @@ class CellStore:
             self._written[key] = record
 
     def read(self, key: str) -> dict[str, Any] | None:
-        """The stored record of ``key``, or None if absent or unreadable."""
+        """Read the stored record of ``key``.
+
+        Parameters
+        ----------
+        key : str
+            The cell key.
+
+        Returns
+        -------
+        dict or None
+            The record (``key``, ``name``, ``cell``, ``status``, ``error``,
+            ``detail``, ``seconds``, ``prefilter_seconds``, ``summary``, ``apexes``,
+            ``series``), or None if absent, unreadable, or stored under another key.
+        """
         if key in self._written:
             return self._written[key]
         try:
@@ -132,12 +189,35 @@ class CellStore:
         return rec if rec.get("key") == key else None
 
     def finished(self, cell: Cell) -> bool:
-        """True if ``cell`` is stored with status ``ok`` (failed cells are retried)."""
+        """Tell whether ``cell`` is stored with status ``ok`` (failed cells are retried).
+
+        Parameters
+        ----------
+        cell : Cell
+            The planned cell (its key is looked up).
+
+        Returns
+        -------
+        bool
+            True if a record with the cell's key and status ``ok`` is stored.
+        """
         rec = self.read(cell.key)
         return rec is not None and rec.get("status") == "ok"
 
     def apexes(self, rec: dict[str, Any]) -> pd.DataFrame:
-        """The apex table of a stored record (empty, with the columns, if none)."""
+        """Return the apex table of a stored record.
+
+        Parameters
+        ----------
+        rec : dict
+            A record as returned by :meth:`read`.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns :data:`~segpose.analysis.APEX_COLUMNS`, one row per true apex;
+            empty (with the columns) if the record has no apex.
+        """
         data = rec.get("apexes")
         if not data:
             return pd.DataFrame(
@@ -146,7 +226,20 @@ class CellStore:
         return pd.DataFrame({c: data[c] for c in APEX_COLUMNS})
 
     def series(self, rec: dict[str, Any]) -> pd.DataFrame | None:
-        """The series of a stored record, or None."""
+        """Read the series of a stored record.
+
+        Parameters
+        ----------
+        rec : dict
+            A record as returned by :meth:`read`.
+
+        Returns
+        -------
+        pandas.DataFrame or None
+            The cell's series (``time_s`` and, where they apply, ``true_deg``,
+            ``est_deg``, pose errors and quaternion columns), read from Arrow IPC
+            (or Parquet, written by earlier versions); None if the record has none.
+        """
         rel = rec.get("series")
         if not rel:
             return None

@@ -55,7 +55,23 @@ class MissingResultsError(SegposeError):
 
 
 def load_plan(out: str | Path) -> dict[str, Any]:
-    """The ``plan.json`` of an output directory."""
+    """Read the ``plan.json`` of an output directory.
+
+    Parameters
+    ----------
+    out : str or Path
+        The output directory.
+
+    Returns
+    -------
+    dict
+        The plan written by :func:`~segpose.runner.run.write_plan`.
+
+    Raises
+    ------
+    MissingResultsError
+        If the directory holds no readable ``plan.json``.
+    """
     path = Path(out) / "plan.json"
     try:
         plan: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
@@ -81,7 +97,25 @@ def _param_columns(records: Sequence[dict[str, Any]], prefix: str) -> dict[str, 
 def cells_table(
     out: str | Path, plan: dict[str, Any] | None = None, store: CellStore | None = None
 ) -> pd.DataFrame:
-    """One row per planned cell (status ``missing`` if not stored), columns as documented."""
+    """Build the cells table: one row per planned cell (status ``missing`` if not stored).
+
+    Parameters
+    ----------
+    out : str or Path
+        The output directory.
+    plan : dict, optional
+        Its plan; default: read with :func:`load_plan`.
+    store : CellStore, optional
+        Its cell store; default: a new :class:`~segpose.runner.store.CellStore` on ``out``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        In plan order, columns :data:`CELL_COLUMNS` (measures NaN where they do not
+        apply or the cell is not ``ok``), then for each plugin kind
+        ``<kind>_plugin`` and one ``<kind>.<param>`` column per parameter (float
+        when every value is a number, else text).
+    """
     plan = plan or load_plan(out)
     store = store or CellStore(out)
     rows = []
@@ -129,7 +163,23 @@ def cells_table(
 def apexes_table(
     out: str | Path, plan: dict[str, Any] | None = None, store: CellStore | None = None
 ) -> pd.DataFrame:
-    """One row per true apex per stored cell: ``cell`` then the apex columns."""
+    """Build the apexes table: one row per true apex per stored cell.
+
+    Parameters
+    ----------
+    out : str or Path
+        The output directory.
+    plan : dict, optional
+        Its plan; default: read with :func:`load_plan`.
+    store : CellStore, optional
+        Its cell store; default: a new :class:`~segpose.runner.store.CellStore` on ``out``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``cell`` then :data:`~segpose.analysis.APEX_COLUMNS`, the apexes of
+        every ``ok`` cell in plan order.
+    """
     plan = plan or load_plan(out)
     store = store or CellStore(out)
     cols: dict[str, list[Any]] = {c: [] for c in ("cell", *APEX_COLUMNS)}
@@ -153,7 +203,17 @@ def apexes_table(
 
 
 def write_table(df: pd.DataFrame, out: Path, name: str) -> None:
-    """Write ``name.parquet`` and ``name.csv`` in ``out``."""
+    """Write ``name.parquet`` and ``name.csv`` in ``out``.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The table (written without its index).
+    out : Path
+        The folder to write into.
+    name : str
+        The files' stem, e.g. ``"cells"``.
+    """
     df.to_parquet(out / f"{name}.parquet", index=False)
     df.to_csv(out / f"{name}.csv", index=False)
 
@@ -163,7 +223,26 @@ def build_tables(
 ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Rebuild and write ``cells``, ``apexes`` and ``comparisons`` from the store.
 
-    ``store``: the run's own store (it keeps the records it wrote in memory).
+    Also writes ``joints`` when the plan has joints, and ``trials`` and ``signals``
+    when it has trials (Parquet and CSV each, see :func:`write_table`).
+
+    Parameters
+    ----------
+    out : str or Path
+        The output directory (with its ``plan.json``).
+    store : CellStore, optional
+        The run's own store (it keeps the records it wrote in memory); default: a new
+        store on ``out``.
+
+    Returns
+    -------
+    cells : pandas.DataFrame
+        The cells table (:func:`cells_table`).
+    apexes : pandas.DataFrame
+        The apexes table (:func:`apexes_table`).
+    comparisons : pandas.DataFrame
+        The comparisons table
+        (:func:`~segpose.runner.comparisons.comparisons_table`).
     """
     out = Path(out)
     plan = load_plan(out)

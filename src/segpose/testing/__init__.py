@@ -14,8 +14,10 @@ or, with pytest, one test per check::
     def test_conformance(check):
         check(MyEstimator())
 
-What is checked
----------------
+Notes
+-----
+What is checked:
+
 Estimators: output shapes, rate and units; proper rotations; exact recovery of a
 noise-free rigid motion (≤ 1e-9 rad) with 3, 4 and 9 markers; invariance to a
 global rotation and translation of the input, to the order of the markers and

@@ -1,4 +1,4 @@
-"""Conformance checks: does a plugin honour the segpose contract?
+"""Conformance checks that tell whether a plugin honours the segpose contract.
 
 Each check is a function ``check_xxx(plugin)`` that returns ``None`` when the
 plugin conforms and raises :class:`ConformanceError` naming the plugin, the
@@ -42,7 +42,25 @@ def _same_array(a: NDArray, b: NDArray) -> bool:
 
 # ---------------------------------------------------------------- common ----
 def check_params(plugin: Component) -> None:
-    """get_params round-trips, the label is deterministic, validate() accepts the instance."""
+    """Check that the plugin's parameters round-trip and that it validates.
+
+    ``type(p)(**p.get_params())`` must build a clone with the same parameter
+    names and the same :attr:`~segpose.base.Component.label`, the label must
+    start with the plugin's ``name``, and
+    :meth:`~segpose.base.Component.validate` must accept the instance.
+
+    Parameters
+    ----------
+    plugin : Component
+        The configured plugin instance (prefilter, estimator or dataset).
+
+    Raises
+    ------
+    ConformanceError
+        If the clone cannot be built or differs, or the label is wrong.
+    ~segpose.errors.ParameterError
+        If :meth:`~segpose.base.Component.validate` rejects the instance.
+    """
     name = "check_params"
     params = plugin.get_params()
     try:
@@ -94,7 +112,25 @@ def _relative_motion(pose: PoseSeries, ref: int = 0) -> tuple[NDArray, NDArray]:
 
 
 def check_estimator_output(est: Component) -> None:
-    """Shapes, rate and units of the output; proper rotations on deforming, noisy data."""
+    """Check the output's shapes, rate and units, and its proper rotations.
+
+    On 200 frames of a deforming, noisy 6-marker cluster, at least 90 % of the
+    frames must get a pose, every rotation must be proper (orthogonal and of
+    determinant 1 within 1e-9), the input must not be modified, and the pose
+    series must have the input's frames, rate and units.
+
+    Parameters
+    ----------
+    est : PoseEstimator
+        The configured estimator instance to check (typed as a
+        :class:`~segpose.base.Component`; anything else fails an assertion).
+
+    Raises
+    ------
+    ConformanceError
+        If the estimator breaks the rule; the message names the plugin, the
+        check and what was seen.
+    """
     assert isinstance(est, PoseEstimator)
     m = make_motion(200, 6, seed=11, artefact_mm=3.0, noise_mm=0.2)
     pose = _estimate(est, m.markers, "check_estimator_output")
@@ -112,7 +148,26 @@ def check_estimator_output(est: Component) -> None:
 
 
 def check_estimator_rigid_recovery(est: Component) -> None:
-    """A noise-free rigid cluster gives the exact motion (≤ 1e-9 rad; positions ≤ 1e-9 × size)."""
+    """Check that a noise-free rigid cluster gives the exact motion.
+
+    With 3, 4 and 9 markers every frame must get a pose, the motion since frame
+    0 must match the true one within :data:`RIGID_TOL_RAD` (1e-9 rad) and map
+    the frame-0 markers onto every frame within 1e-6 mm (1e-9 × the 1000 mm
+    scale); if the output has a reference, ``rotations[t] @ reference +
+    translations[t]`` must reproduce the markers within 1e-6.
+
+    Parameters
+    ----------
+    est : PoseEstimator
+        The configured estimator instance to check (typed as a
+        :class:`~segpose.base.Component`; anything else fails an assertion).
+
+    Raises
+    ------
+    ConformanceError
+        If the estimator breaks the rule; the message names the plugin, the
+        check and what was seen.
+    """
     assert isinstance(est, PoseEstimator)
     name = "check_estimator_rigid_recovery"
     for n in (3, 4, 9):
@@ -146,7 +201,24 @@ def check_estimator_rigid_recovery(est: Component) -> None:
 
 
 def check_estimator_global_invariance(est: Component) -> None:
-    """Rotating and translating the whole input rotates the estimated motion alike."""
+    """Check that rotating and translating the whole input moves the estimated motion alike.
+
+    The same frames must get a pose, and the relative rotations and
+    translations must agree with the moved ones within
+    :data:`INVARIANCE_TOL_RAD` (1e-6 rad) and 1e-3 mm.
+
+    Parameters
+    ----------
+    est : PoseEstimator
+        The configured estimator instance to check (typed as a
+        :class:`~segpose.base.Component`; anything else fails an assertion).
+
+    Raises
+    ------
+    ConformanceError
+        If the estimator breaks the rule; the message names the plugin, the
+        check and what was seen.
+    """
     assert isinstance(est, PoseEstimator)
     name = "check_estimator_global_invariance"
     m = make_motion(200, 6, seed=21, artefact_mm=4.0, noise_mm=0.3)
@@ -172,7 +244,23 @@ def check_estimator_global_invariance(est: Component) -> None:
 
 
 def check_estimator_marker_order(est: Component) -> None:
-    """Reordering the markers of the cluster does not change the motion."""
+    """Check that reordering the markers of the cluster does not change the motion.
+
+    The same frames must get a pose, with rotations within
+    :data:`INVARIANCE_TOL_RAD` and translations within 1e-6 of each other.
+
+    Parameters
+    ----------
+    est : PoseEstimator
+        The configured estimator instance to check (typed as a
+        :class:`~segpose.base.Component`; anything else fails an assertion).
+
+    Raises
+    ------
+    ConformanceError
+        If the estimator breaks the rule; the message names the plugin, the
+        check and what was seen.
+    """
     assert isinstance(est, PoseEstimator)
     name = "check_estimator_marker_order"
     m = make_motion(200, 7, seed=31, artefact_mm=4.0, noise_mm=0.3)
@@ -191,7 +279,24 @@ def check_estimator_marker_order(est: Component) -> None:
 
 
 def check_estimator_units(est: Component) -> None:
-    """mm → m: rotations unchanged, translations scaled, output in the input's units."""
+    """Check that changing units (mm → m) leaves rotations unchanged and scales translations.
+
+    Rotations must agree within :data:`INVARIANCE_TOL_RAD`, translations in m
+    times 1000 must equal those in mm within 1e-6 mm, and each output must be
+    in its input's units.
+
+    Parameters
+    ----------
+    est : PoseEstimator
+        The configured estimator instance to check (typed as a
+        :class:`~segpose.base.Component`; anything else fails an assertion).
+
+    Raises
+    ------
+    ConformanceError
+        If the estimator breaks the rule; the message names the plugin, the
+        check and what was seen.
+    """
     assert isinstance(est, PoseEstimator)
     name = "check_estimator_units"
     m = make_motion(150, 5, seed=41, artefact_mm=3.0, noise_mm=0.2)
@@ -206,7 +311,26 @@ def check_estimator_units(est: Component) -> None:
 
 
 def check_estimator_gaps(est: Component) -> None:
-    """Missing markers: poses where ≥ 3 usable markers remain (if declared), NaN where fewer."""
+    """Check the poses of frames with missing markers.
+
+    Frames with fewer than 3 usable markers must get a NaN pose; complete
+    frames must get a pose; frames with missing markers but at least 3 usable
+    ones must get a pose if the class declares ``uses_partial_frames``, and
+    none if it does not. The posed frames of the rigid motion must be recovered
+    within :data:`RIGID_TOL_RAD`.
+
+    Parameters
+    ----------
+    est : PoseEstimator
+        The configured estimator instance to check (typed as a
+        :class:`~segpose.base.Component`; anything else fails an assertion).
+
+    Raises
+    ------
+    ConformanceError
+        If the estimator breaks the rule; the message names the plugin, the
+        check and what was seen.
+    """
     assert isinstance(est, PoseEstimator)
     name = "check_estimator_gaps"
     m = make_motion(160, 6, seed=51)
@@ -255,7 +379,23 @@ def check_estimator_gaps(est: Component) -> None:
 
 
 def check_estimator_bad_input(est: Component) -> None:
-    """< 3 markers, all-NaN input and collinear markers raise DataError."""
+    """Check that unusable input raises :class:`~segpose.errors.DataError`.
+
+    A 2-marker cluster, an all-NaN input and collinear markers must each raise
+    ``DataError`` (no other exception, and not return).
+
+    Parameters
+    ----------
+    est : PoseEstimator
+        The configured estimator instance to check (typed as a
+        :class:`~segpose.base.Component`; anything else fails an assertion).
+
+    Raises
+    ------
+    ConformanceError
+        If the estimator breaks the rule; the message names the plugin, the
+        check and what was seen.
+    """
     assert isinstance(est, PoseEstimator)
     name = "check_estimator_bad_input"
     m = make_motion(50, 4, seed=61)
@@ -280,7 +420,20 @@ def check_estimator_bad_input(est: Component) -> None:
 
 
 def check_estimator_deterministic(est: Component) -> None:
-    """Two calls on the same input (and on a deep copy of the plugin) give identical output."""
+    """Check that two calls on the same input (and one on a deep copy) give identical output.
+
+    Parameters
+    ----------
+    est : PoseEstimator
+        The configured estimator instance to check (typed as a
+        :class:`~segpose.base.Component`; anything else fails an assertion).
+
+    Raises
+    ------
+    ConformanceError
+        If the estimator breaks the rule; the message names the plugin, the
+        check and what was seen.
+    """
     assert isinstance(est, PoseEstimator)
     name = "check_estimator_deterministic"
     m = make_motion(120, 6, seed=71, artefact_mm=4.0, noise_mm=0.3)
@@ -319,7 +472,24 @@ def _apply(pf: Prefilter, markers: MarkerTrajectories, check: str) -> MarkerTraj
 
 
 def check_prefilter_output(pf: Component) -> None:
-    """Same shape, names, rate, units; finite output for finite input; constants pass unchanged."""
+    """Check the output's shape, names, rate and units, and that constants pass unchanged.
+
+    The output must have the input's shape, names, rate, units and start, be
+    finite for a gap-free input, leave the input unmodified, and move a
+    constant input by at most 1e-6.
+
+    Parameters
+    ----------
+    pf : Prefilter
+        The configured prefilter instance to check (typed as a
+        :class:`~segpose.base.Component`; anything else fails an assertion).
+
+    Raises
+    ------
+    ConformanceError
+        If the prefilter breaks the rule; the message names the plugin, the
+        check and what was seen.
+    """
     assert isinstance(pf, Prefilter)
     name = "check_prefilter_output"
     m = make_motion(600, 5, seed=81, artefact_mm=3.0, noise_mm=0.2)
@@ -336,7 +506,24 @@ def check_prefilter_output(pf: Component) -> None:
 
 
 def check_prefilter_equivariance(pf: Component) -> None:
-    """A global translation (and, if declared linear, rotation) of the input moves the output alike."""
+    """Check that translating (and rotating) the input moves the output alike.
+
+    A global translation must move the output by the same vector within
+    1e-6 mm; so must a global rotation, unless the class declares
+    ``rotation_equivariant = False``.
+
+    Parameters
+    ----------
+    pf : Prefilter
+        The configured prefilter instance to check (typed as a
+        :class:`~segpose.base.Component`; anything else fails an assertion).
+
+    Raises
+    ------
+    ConformanceError
+        If the prefilter breaks the rule; the message names the plugin, the
+        check and what was seen.
+    """
     assert isinstance(pf, Prefilter)
     name = "check_prefilter_equivariance"
     m = make_motion(600, 4, seed=91, artefact_mm=3.0, noise_mm=0.2)
@@ -363,7 +550,26 @@ def check_prefilter_equivariance(pf: Component) -> None:
 
 
 def check_prefilter_gaps(pf: Component) -> None:
-    """NaN gaps never poison a channel or another marker, and stay NaN unless declared filled."""
+    """Check that NaN gaps never poison a channel or another marker.
+
+    Gaps must stay NaN unless the class declares ``fills_gaps``; at least 80 %
+    of a gapped marker's visible samples must stay finite; and, for a
+    ``channel_independent`` filter, a gap must not change the other markers'
+    output, nor (beyond 1e-3) the gapped marker's output more than 0.8 s before
+    or 2 s after the gap.
+
+    Parameters
+    ----------
+    pf : Prefilter
+        The configured prefilter instance to check (typed as a
+        :class:`~segpose.base.Component`; anything else fails an assertion).
+
+    Raises
+    ------
+    ConformanceError
+        If the prefilter breaks the rule; the message names the plugin, the
+        check and what was seen.
+    """
     assert isinstance(pf, Prefilter)
     name = "check_prefilter_gaps"
     m = make_motion(1200, 4, seed=101, artefact_mm=3.0, noise_mm=0.2)
@@ -404,7 +610,23 @@ def check_prefilter_gaps(pf: Component) -> None:
 
 
 def check_prefilter_units(pf: Component) -> None:
-    """Filtering in m equals filtering in mm then converting (when the plugin is unit-invariant)."""
+    """Check that filtering in m equals filtering in mm then converting.
+
+    Skipped (passes) when the instance's ``unit_invariant`` is False; otherwise
+    the two results must agree within 1e-6 mm.
+
+    Parameters
+    ----------
+    pf : Prefilter
+        The configured prefilter instance to check (typed as a
+        :class:`~segpose.base.Component`; anything else fails an assertion).
+
+    Raises
+    ------
+    ConformanceError
+        If the prefilter breaks the rule; the message names the plugin, the
+        check and what was seen.
+    """
     assert isinstance(pf, Prefilter)
     if not pf.unit_invariant:
         return
@@ -418,7 +640,20 @@ def check_prefilter_units(pf: Component) -> None:
 
 
 def check_prefilter_deterministic(pf: Component) -> None:
-    """Two calls on the same input give identical output."""
+    """Check that two calls on the same input (and one on a deep copy) give identical output.
+
+    Parameters
+    ----------
+    pf : Prefilter
+        The configured prefilter instance to check (typed as a
+        :class:`~segpose.base.Component`; anything else fails an assertion).
+
+    Raises
+    ------
+    ConformanceError
+        If the prefilter breaks the rule; the message names the plugin, the
+        check and what was seen.
+    """
     assert isinstance(pf, Prefilter)
     name = "check_prefilter_deterministic"
     m = make_motion(400, 4, seed=121, artefact_mm=3.0, noise_mm=0.2)
@@ -430,7 +665,21 @@ def check_prefilter_deterministic(pf: Component) -> None:
 
 # ---------------------------------------------------------------- datasets ----
 def check_dataset_trials(ds: Component) -> None:
-    """trials() yields Trials with unique names, valid clusters and truth, identically each time."""
+    """Check that ``trials()`` yields Trials with unique names and clusters, identically each time.
+
+    Parameters
+    ----------
+    ds : Dataset
+        The configured dataset instance to check (typed as a
+        :class:`~segpose.base.Component`; anything else fails an assertion).
+
+    Raises
+    ------
+    ConformanceError
+        If ``trials()`` yields nothing, something other than a
+        :class:`~segpose.data.Trial`, a trial without clusters, repeated names,
+        or different trials on a second call.
+    """
     assert isinstance(ds, Dataset)
     name = "check_dataset_trials"
     first = list(ds.trials())
@@ -476,7 +725,25 @@ _CHECKS: dict[type, list[Check]] = {
 
 
 def plugin_checks(plugin: Component) -> Iterator[Check]:
-    """The checks that apply to ``plugin`` (an instance of a plugin class)."""
+    """Yield the checks that apply to ``plugin``.
+
+    Parameters
+    ----------
+    plugin : Component
+        An instance of a prefilter, estimator or dataset plugin class.
+
+    Yields
+    ------
+    callable
+        Check functions ``check(plugin) -> None``, in the order
+        :func:`check_plugin` runs them (:func:`check_params` first).
+
+    Raises
+    ------
+    TypeError
+        If ``plugin`` is not a Prefilter, PoseEstimator or Dataset (raised on
+        the first iteration).
+    """
     for base, checks in _CHECKS.items():
         if isinstance(plugin, base):
             yield from checks
@@ -485,6 +752,19 @@ def plugin_checks(plugin: Component) -> Iterator[Check]:
 
 
 def check_plugin(plugin: Component) -> None:
-    """Run every applicable check on ``plugin``; the first failure raises :class:`ConformanceError`."""
+    """Run every applicable check on ``plugin``; the first failure raises.
+
+    Parameters
+    ----------
+    plugin : Component
+        An instance of a prefilter, estimator or dataset plugin class.
+
+    Raises
+    ------
+    ConformanceError
+        At the first check the plugin fails.
+    TypeError
+        If ``plugin`` is not a Prefilter, PoseEstimator or Dataset.
+    """
     for check in plugin_checks(plugin):
         check(plugin)

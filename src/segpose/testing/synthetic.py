@@ -15,16 +15,18 @@ from ..geometry import axis_angle_matrix
 class SyntheticMotion:
     """Markers generated from a known rigid motion (plus optional artefact and noise).
 
-    Attributes
+    Parameters
     ----------
     markers : MarkerTrajectories
-        The measured markers.
+        The measured markers (rigid motion plus artefact and noise), in the
+        units asked of :func:`make_motion`.
     rotations : ndarray, shape (T, 3, 3)
         True rotation of the rigid body (body → lab) at each frame.
     translations : ndarray, shape (T, 3)
-        True position of the body origin at each frame.
+        True position of the body origin in the lab at each frame, in mm
+        (whatever the units of ``markers``).
     body_points : ndarray, shape (n, 3)
-        Marker positions in the body frame (before artefact).
+        Marker positions in the body frame (before artefact), in mm.
     """
 
     markers: MarkerTrajectories
@@ -34,7 +36,32 @@ class SyntheticMotion:
 
 
 def make_cluster(n_markers: int, rng: np.random.Generator, size_mm: float = 80.0) -> NDArray:
-    """Random, well-spread (non-collinear, non-coplanar for n ≥ 4) body-frame marker positions."""
+    """Draw random, well-spread body-frame marker positions.
+
+    The points are drawn uniformly in a box of side ``size_mm`` (half as deep
+    along z, like a skin cluster) until, for three markers or more, they are
+    well spread: second singular value of the centred points above 0.2 times the
+    first (not collinear) and every pair farther apart than 0.1 × ``size_mm``.
+
+    Parameters
+    ----------
+    n_markers : int
+        Number of markers, at least 1 (one or two are returned as drawn).
+    rng : numpy.random.Generator
+        The source of randomness.
+    size_mm : float, mm, default 80.0
+        Side of the box the points are drawn in.
+
+    Returns
+    -------
+    ndarray, shape (n_markers, 3)
+        Marker positions in the body frame, in mm, centred near the origin.
+
+    Raises
+    ------
+    ValueError
+        If ``n_markers`` is less than 1.
+    """
     if n_markers < 1:
         raise ValueError(f"n_markers must be >= 1, got {n_markers}")
     while True:
@@ -60,25 +87,33 @@ def make_motion(
     amplitude_rad: float = 0.6,
     units: str = "mm",
 ) -> SyntheticMotion:
-    """A smooth 3-D rigid motion of a random cluster, optionally with skin-like artefact.
+    """Generate a smooth 3-D rigid motion of a random cluster, optionally with skin-like artefact.
 
     Parameters
     ----------
     n_frames, n_markers : int
-        Size of the trial.
-    rate : float
-        Sampling rate in Hz.
-    seed : int
-        Seed of everything random.
-    artefact_mm : float
+        Size of the trial: number of frames (default 240) and of markers
+        (default 6).
+    rate : float, Hz, default 120.0
+        Sampling rate.
+    seed : int, default 0
+        Seed of everything random (cluster, axes, frequencies, artefact, noise).
+    artefact_mm : float, mm, default 0.0
         Amplitude of a smooth, marker-specific displacement (soft-tissue-like,
-        at frequencies near the motion's), in mm.
-    noise_mm : float
-        Standard deviation of white measurement noise, in mm.
-    amplitude_rad : float
-        Amplitude of the rotation about each of two moving axes.
-    units : str
+        at frequencies near the motion's); 0 for a rigid cluster.
+    noise_mm : float, mm, default 0.0
+        Standard deviation of white measurement noise; 0 for none.
+    amplitude_rad : float, rad, default 0.6
+        Amplitude of the rotation about the first of two moving axes (the
+        second swings by half of it).
+    units : {"mm", "cm", "m"}, default "mm"
         Units of the returned markers (the generator works in mm).
+
+    Returns
+    -------
+    SyntheticMotion
+        The markers (named ``M01``, ``M02``, …) with the true rotations,
+        translations (mm) and body-frame points they were generated from.
     """
     rng = np.random.default_rng(seed)
     body = make_cluster(n_markers, rng)

@@ -19,9 +19,9 @@ class MedianPrefilter(Prefilter):
 
     Parameters
     ----------
-    window_s : float
-        Window length in seconds; the window spans the odd number of samples
-        nearest to ``window_s * rate``, at least 1.
+    window_s : float, s, default 0.05
+        Window length; the window spans the odd number of samples nearest to
+        ``window_s * rate``, at least 1. Must be positive.
     """
 
     name = "median"
@@ -31,12 +31,36 @@ class MedianPrefilter(Prefilter):
         self.window_s = window_s
 
     def validate(self) -> None:
-        """Check that ``window_s`` is a positive number."""
+        """Check that ``window_s`` is a positive number.
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            If ``window_s`` is not an int or float greater than 0.
+        """
         if not isinstance(self.window_s, int | float) or not self.window_s > 0:
             raise ParameterError(self.name, "window_s", f"must be > 0 s, got {self.window_s!r}")
 
     def apply(self, markers: MarkerTrajectories) -> MarkerTrajectories:
-        """Filter every gap-free run of every coordinate."""
+        """Filter every gap-free run of every coordinate.
+
+        Parameters
+        ----------
+        markers : MarkerTrajectories
+            The trajectories to filter, NaN where a marker is missing.
+
+        Returns
+        -------
+        MarkerTrajectories
+            The running medians, same markers, frames, rate and units; a sample
+            where the marker is missing (any coordinate NaN) is NaN in all three
+            coordinates.
+
+        Raises
+        ------
+        ~segpose.errors.ParameterError
+            If ``window_s`` is invalid (see :meth:`validate`).
+        """
         self.validate()
         width = max(1, round(self.window_s * markers.rate) // 2 * 2 + 1)
         x = markers.positions
@@ -53,5 +77,13 @@ class MedianPrefilter(Prefilter):
 
 @segpose.hookimpl
 def segpose_register_prefilters(register):  # type: ignore[no-untyped-def]
-    """Register :class:`MedianPrefilter`."""
+    """Register :class:`MedianPrefilter`.
+
+    Parameters
+    ----------
+    register : callable
+        The registry's callback ``register(cls)`` for
+        :class:`segpose.base.Prefilter` subclasses; called once, with
+        :class:`MedianPrefilter`.
+    """
     register(MedianPrefilter)
