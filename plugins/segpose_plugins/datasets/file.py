@@ -47,8 +47,9 @@ class FileDataset(Dataset):
     truth_scale : float, default 1.0
         Degrees per analog unit of ``truth_channel`` (non-zero).
     rate_hz : float or None, Hz, default None
-        Sampling rate for CSV files without time column or ``# rate_hz`` line;
-        None: from the file.
+        Sampling rate of the marker file, overriding what it declares (C3D
+        ``POINT:RATE``, TRC ``DataRate``, a CSV's time column or ``# rate_hz`` line);
+        needed for a CSV without either. None: from the file.
     """
 
     name = "file"

@@ -194,13 +194,43 @@ def _detect_kind(
         return peaks.astype(np.intp)
     size = int(np.ceil(period_samples)) | 1  # odd window of about one period, centred
     local_range = maximum_filter1d(x, size)[peaks] - minimum_filter1d(x, size)[peaks]
-    keep = props["prominences"] >= min_prominence * local_range
+    prominence = _visible_prominence(x, finite, peaks, props)
+    keep = prominence >= min_prominence * local_range
     keep &= local_range > 0
     keep &= (peaks >= half_window) & (peaks < x.size - half_window)
     # the whole refinement window must be real samples, not filled gaps
     bad = np.concatenate(([0], np.cumsum(~finite)))
     keep &= (bad[np.minimum(peaks + half_window + 1, x.size)] - bad[peaks - half_window]) == 0
     return peaks[keep].astype(np.intp)
+
+
+def _visible_prominence(
+    x: FloatArray, finite: BoolArray, peaks: IntArray, props: dict[str, NDArray]
+) -> FloatArray:
+    """Scipy's prominence, judged by one side alone where the other side's base is hidden.
+
+    Scipy's prominence is the smaller of the two descents from the peak to the lowest
+    point before a higher sample (the left and right bases). A base at the record's
+    first/last present sample, or next to a missing sample, is *hidden*: the signal
+    was still descending where the record stops, so that side's true descent is
+    unknown (only bounded below) and a genuine apex near an end or a long gap would
+    be lost. The prominence is then the other side's descent; with both bases hidden,
+    scipy's value stands.
+    """
+    present = np.flatnonzero(finite)
+    first, last = int(present[0]), int(present[-1])
+    # a missing neighbour on either side of a sample (the record's ends count as present)
+    gap_next = np.zeros(x.size, dtype=bool)
+    gap_next[:-1] |= ~finite[1:]
+    gap_next[1:] |= ~finite[:-1]
+    gap_next |= ~finite
+    lb, rb = props["left_bases"], props["right_bases"]
+    hidden_left = (lb <= first) | gap_next[lb]
+    hidden_right = (rb >= last) | gap_next[rb]
+    left_desc, right_desc = x[peaks] - x[lb], x[peaks] - x[rb]
+    prominence = np.minimum(left_desc, right_desc)
+    prominence = np.where(hidden_left & ~hidden_right, right_desc, prominence)
+    return np.where(hidden_right & ~hidden_left, left_desc, prominence)
 
 
 def detect_apexes(
@@ -234,7 +264,8 @@ def detect_apexes(
         ``period_s``: of two closer extrema only the higher maximum (lower minimum) stays.
     min_prominence : float, default 0.25
         Minimum prominence of an apex (scipy's, within ±1 period), as a fraction of the
-        signal's peak-to-peak range over the period centred on it.
+        signal's peak-to-peak range over the period centred on it. Where one base lies
+        at the record's end or beside a gap (hidden), the other side's descent is used.
     periods : {"centred", "consecutive"}, default "centred"
         Reading of eq. 8, see :func:`instantaneous_frequency`.
 

@@ -256,10 +256,12 @@ def band_edge_hz(true_deg: ArrayLike, dt: float, fraction: float = 0.99) -> floa
 def hf_power_ratio(true_deg: ArrayLike, est_deg: ArrayLike, dt: float, cutoff_hz: float) -> float:
     """Compute the power of the error above ``cutoff_hz`` over the truth's total power.
 
-    Both series are gap-filled linearly, de-meaned and Hann-windowed over frames where
-    both are present. The ratio is 0 for a perfect estimate and grows with the
-    "noise with fluctuation" the paper sees in PCT-only estimates; a slow amplitude or
-    offset error, inside the truth's band, leaves it near 0.
+    Both series are kept on the frames where both are present, the error est - true
+    and the truth are gap-filled linearly, de-meaned and Hann-windowed (``np.hanning``),
+    and their powers |rfft|² summed (the truth's total without the DC bin). The ratio
+    is 0 for a perfect estimate and grows with the "noise with fluctuation" the paper
+    sees in PCT-only estimates; a slow amplitude or offset error, inside the truth's
+    band, leaves it near 0.
 
     Parameters
     ----------
@@ -271,7 +273,8 @@ def hf_power_ratio(true_deg: ArrayLike, est_deg: ArrayLike, dt: float, cutoff_hz
         Sampling interval.
     cutoff_hz : float, Hz
         Frequencies strictly above it count as high-frequency error (e.g. the truth's
-        :func:`band_edge_hz`).
+        :func:`band_edge_hz`); a bin within 1e-6 bin width of it is in-band, so the
+        band-edge bin never depends on how its frequency was rounded.
 
     Returns
     -------
@@ -287,9 +290,12 @@ def hf_power_ratio(true_deg: ArrayLike, est_deg: ArrayLike, dt: float, cutoff_hz
     x = np.where(both, x, np.nan)
     pt = _spectrum(x)
     pe = _spectrum(np.where(both, y, np.nan) - x)
-    freq = np.arange(pt.size) / (x.size * dt)
+    bins = np.arange(pt.size)
+    # a bin within 1e-6 of a bin width of the cutoff is in-band: the default cutoff
+    # (band_edge_hz) is a bin frequency, and k/(T dt) or k*(1/(T dt)) differ by an ulp
+    above = bins > cutoff_hz * x.size * dt + 1e-6
     total = pt.sum()
-    return float(pe[freq > cutoff_hz].sum() / total) if total > 0 else float("nan")
+    return float(pe[above].sum() / total) if total > 0 else float("nan")
 
 
 def backbone(apexes: pd.DataFrame, *, which: str = "true") -> pd.DataFrame:

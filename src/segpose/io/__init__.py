@@ -10,6 +10,7 @@ absent marker or channel, no usable frame) raises one
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -18,14 +19,36 @@ from numpy.typing import ArrayLike
 
 from ..data import MarkerTrajectories, Trial, Truth
 from ..errors import DataError
-from ._common import as_axis, existing_file, resolve_clusters
-from .c3d import read_c3d, read_c3d_analogs, write_c3d
+from ._common import as_axis, existing_file, resolve_clusters, unit_warning
+from .c3d import read_c3d, read_c3d_analogs, read_c3d_info, write_c3d
 from .csv import read_csv
 from .sta import read_sta
 from .trc import read_trc, write_trc
 from .truth import read_truth, write_truth_csv
 
 READERS = {".c3d": "C3D", ".trc": "TRC", ".csv": "CSV", ".mat": "STA MAT"}
+
+
+def _read_markers(
+    p: Path, *, units: str | None, zero_is_missing: bool, rate: float | None
+) -> tuple[MarkerTrajectories, dict[str, Any]]:
+    ext = p.suffix.lower()
+    info: dict[str, Any] = {}
+    if ext == ".c3d":
+        markers, info = read_c3d_info(p, units=units, zero_is_missing=zero_is_missing, rate=rate)
+    elif ext == ".trc":
+        markers = read_trc(p, units=units, rate=rate)
+    elif ext == ".csv":
+        markers = read_csv(p, units=units, rate=rate)
+    else:
+        raise DataError(
+            f"unknown file type {ext!r}; segpose reads {', '.join(READERS)}", source=str(p)
+        )
+    if units is None:
+        message = unit_warning(markers, skip=list(info.get("model_outputs", {})))
+        if message:
+            warnings.warn(message, stacklevel=3)
+    return markers, info
 
 
 def read_markers(
@@ -47,7 +70,9 @@ def read_markers(
     zero_is_missing : bool, default True
         C3D only: a marker at exactly (0, 0, 0) is missing.
     rate : float, optional
-        CSV only: sampling rate in Hz (default None: from the file's time column).
+        Override the file's sampling rate in Hz (default None: the rate the file
+        declares, checked against its time column; needed for a CSV file without
+        rate or time, or a C3D file whose header and ``POINT:RATE`` disagree).
 
     Returns
     -------
@@ -60,16 +85,16 @@ def read_markers(
     DataError
         Missing file or an extension other than ``.c3d``, ``.trc`` or ``.csv``
         (and any error of the format's reader).
+
+    Warns
+    -----
+    UserWarning
+        When ``units`` is None and the median distance between markers is
+        implausible for the declared unit (under 2 mm or over 20 m).
     """
-    p = existing_file(path)
-    ext = p.suffix.lower()
-    if ext == ".c3d":
-        return read_c3d(p, units=units, zero_is_missing=zero_is_missing)
-    if ext == ".trc":
-        return read_trc(p, units=units)
-    if ext == ".csv":
-        return read_csv(p, units=units, rate=rate)
-    raise DataError(f"unknown file type {ext!r}; segpose reads {', '.join(READERS)}", source=str(p))
+    return _read_markers(
+        existing_file(path), units=units, zero_is_missing=zero_is_missing, rate=rate
+    )[0]
 
 
 def read_trial(
@@ -110,7 +135,9 @@ def read_trial(
     zero_is_missing : bool
         C3D: a marker at exactly (0, 0, 0) is missing (default True).
     rate : float, optional
-        Sampling rate in Hz for files that lack it (CSV without time; STA).
+        Sampling rate in Hz: overrides the file's (needed for a CSV file without
+        time or ``# rate_hz``, and for a C3D file whose header and ``POINT:RATE``
+        disagree); STA: for files that lack it.
     name : str, optional
         Trial name (default: the file stem).
 
@@ -119,8 +146,10 @@ def read_trial(
     Trial
         The recording: its markers (in the file's units), clusters, truth (empty
         when no truth is given, save for ``angle_axis``), name, and metadata
-        (``source``, ``format``, ``units``, ``rate_hz``, ``missing_samples`` and,
-        with ``truth``, ``truth_source``; an STA trial keeps its reader's metadata).
+        (``source``, ``format``, ``units``, ``rate_hz``, ``missing_samples``; with
+        ``truth``, ``truth_source``; for a C3D file with model outputs among its
+        points, ``model_outputs``: their names by kind; an STA trial keeps its
+        reader's metadata). Cluster patterns never match a model output.
 
     Raises
     ------
@@ -156,10 +185,11 @@ def read_trial(
             if name is None
             else Trial(trial.markers, trial.clusters, trial.truth, name, trial.metadata)
         )
-    markers = read_markers(p, units=units, zero_is_missing=zero_is_missing, rate=rate)
+    markers, info = _read_markers(p, units=units, zero_is_missing=zero_is_missing, rate=rate)
     if not markers.visible.any():
         raise DataError("no usable frame: every marker is missing in every frame", source=src)
-    cl = resolve_clusters(clusters, markers.names, src)
+    outputs: dict[str, str] = info.get("model_outputs", {})
+    cl = resolve_clusters(clusters, markers.names, src, not_markers=outputs)
     if clusters is not None:
         for cname, members in cl.items():
             vis = markers.select(members).visible.sum(axis=1)
@@ -189,12 +219,18 @@ def read_trial(
     }
     if truth is not None:
         metadata["truth_source"] = str(truth)
+    if outputs:
+        by_kind: dict[str, list[str]] = {}
+        for point, kind in outputs.items():
+            by_kind.setdefault(kind, []).append(point)
+        metadata["model_outputs"] = by_kind
     return Trial(markers, cl, t, p.stem if name is None else name, metadata)
 
 
 __all__ = [
     "read_c3d",
     "read_c3d_analogs",
+    "read_c3d_info",
     "read_csv",
     "read_markers",
     "read_sta",

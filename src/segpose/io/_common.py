@@ -1,4 +1,4 @@
-"""Helpers shared by the readers: unit names, path checks, cluster patterns."""
+"""Helpers shared by the readers: unit names, path checks, clocks, cluster patterns."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..data import UNITS_IN_MM, MarkerTrajectories
 from ..errors import DataError
 
 
@@ -69,7 +70,11 @@ def existing_file(path: str | Path) -> Path:
 
 
 def resolve_clusters(
-    clusters: Mapping[str, Sequence[str] | str] | None, names: Sequence[str], source: str
+    clusters: Mapping[str, Sequence[str] | str] | None,
+    names: Sequence[str],
+    source: str,
+    *,
+    not_markers: Mapping[str, str] | None = None,
 ) -> dict[str, tuple[str, ...]]:
     """Expand cluster definitions (marker names or glob patterns) against the trial's markers.
 
@@ -82,12 +87,22 @@ def resolve_clusters(
         The trial's marker names (the order of a pattern's matches).
     source : str
         File name for error messages.
+    not_markers : mapping of str to str, optional
+        Names among ``names`` that are not markers (e.g. a C3D file's model
+        outputs), each with what it is: patterns skip them and naming one raises.
+
+    Returns
+    -------
+    dict of str to tuple of str
+        Cluster name → its markers (a pattern's matches in file order, no repeats).
 
     Raises
     ------
     DataError
-        If a plain name is not a marker of the trial, or a pattern matches nothing.
+        If a plain name is not a marker of the trial (or is a model output), or a
+        pattern matches nothing.
     """
+    other = dict(not_markers or {})
     if clusters is None:
         return {"all": tuple(names)}
     if not isinstance(clusters, Mapping):
@@ -101,8 +116,15 @@ def resolve_clusters(
         chosen: list[str] = []
         for item in items:
             item = str(item)
+            if item in other:
+                raise DataError(
+                    f"cluster {cname!r} names a point that is not a marker "
+                    f"(a model output listed in POINT:{other[item].upper()})",
+                    source=source,
+                    marker=item,
+                )
             if any(ch in item for ch in "*?["):
-                hits = [n for n in names if fnmatch.fnmatchcase(n, item)]
+                hits = [n for n in names if fnmatch.fnmatchcase(n, item) and n not in other]
                 if not hits:
                     raise DataError(
                         f"cluster {cname!r}: pattern {item!r} matches no marker "
@@ -121,3 +143,229 @@ def resolve_clusters(
             chosen.extend(h for h in hits if h not in chosen)
         out[str(cname)] = tuple(chosen)
     return out
+
+
+def time_resolution(times: NDArray[np.float64]) -> float:
+    """The coarsest power of ten of which every value is a multiple.
+
+    Parameters
+    ----------
+    times : ndarray
+        Finite values (seconds as a file prints them).
+
+    Returns
+    -------
+    float
+        ``10**-k`` for the smallest ``k`` in 0…9 that fits, else 1e-9: a bound on
+        how coarsely the values were rounded (OpenSim prints 0.017000 for 1/60 s).
+    """
+    for k in range(10):
+        q = times * 10.0**k
+        if np.all(np.abs(q - np.round(q)) < 1e-3):
+            return 10.0**-k
+    return 1e-9
+
+
+def printed_resolution(cells: Sequence[str]) -> float | None:
+    """``10**-d`` for the most decimals ``d`` printed in ``cells`` (None if none is a number).
+
+    Parameters
+    ----------
+    cells : sequence of str
+        The cells of a time column as the file spells them.
+
+    Returns
+    -------
+    float or None
+        The finest step the column can express (1.0 for integers).
+    """
+    decimals = -1
+    for c in cells:
+        c = c.strip().lower()
+        if not c or "e" in c or "nan" in c:
+            continue
+        decimals = max(decimals, len(c.split(".", 1)[1]) if "." in c else 0)
+    return None if decimals < 0 else 10.0**-decimals
+
+
+def _deviation(times: NDArray, rate: float) -> float:
+    return float(np.max(np.abs(times - times[0] - np.arange(times.size) / rate)))
+
+
+def check_clock(
+    times: NDArray[np.float64],
+    rate: float | None,
+    *,
+    source: str,
+    lines: Sequence[int],
+    rate_name: str | None,
+    printed: float | None = None,
+) -> tuple[float, float]:
+    """Check a file's time column against a uniform clock; return its start and rate.
+
+    Each step between rows must equal the median step to within the rounding of
+    the times (at most their :func:`time_resolution`, capped at half a step) plus
+    a tenth of a step: a dropped or repeated frame is a :class:`DataError`, since
+    reading on would put every later frame at the wrong time. A declared ``rate``
+    must keep every row within a quarter frame (plus the rounding) of
+    ``times[0] + i / rate``. A column printed too coarsely to resolve single
+    frames (``printed`` > half a step, e.g. 2000 Hz with 3 decimals) is only
+    checked to advance and to span ``(N − 1) / rate``.
+
+    Parameters
+    ----------
+    times : ndarray, shape (N,)
+        The time column in seconds, NaN for blank cells (all blank: no time column).
+    rate : float or None
+        The rate to check the times against, Hz; None to take it from the times.
+    source : str
+        File name for error messages.
+    lines : sequence of int
+        The file line of each time value, for error messages.
+    rate_name : str or None
+        Where ``rate`` comes from (``"DataRate"``, ``"# rate_hz"``), for messages;
+        None if ``rate`` is the caller's explicit override, which the times then
+        only have to be uniform for.
+    printed : float, optional
+        The finest step the file prints the times with (see
+        :func:`printed_resolution`), in seconds; None if unknown.
+
+    Returns
+    -------
+    start_s : float
+        ``times[0]`` (0.0 when every cell is blank).
+    rate : float
+        ``rate``; or, when it is None, the simplest rate (fewest decimals) whose
+        clock matches the times to their rounding, else ``(N − 1) / (times[-1] − times[0])``.
+
+    Raises
+    ------
+    DataError
+        Some time cells blank but not all; time not increasing; non-uniform steps;
+        ``rate`` contradicting the times; no rate at all (blank times, or a single
+        row, and ``rate`` None).
+    """
+    blank = np.isnan(times)
+    if blank.all():
+        if rate is None:
+            raise DataError("no rate: the time column is blank; pass rate=...", source=source)
+        return 0.0, rate
+    if blank.any():
+        i = int(np.argmax(blank))
+        raise DataError(f"blank time at line {lines[i]}", source=source)
+    if times.size == 1:
+        if rate is None:
+            raise DataError("no rate: a single row and no declared rate", source=source)
+        return float(times[0]), rate
+    steps = np.diff(times)
+    span_step = float(times[-1] - times[0]) / (times.size - 1)
+    coarse = printed is not None and span_step > 0 and printed > 0.5 * span_step
+    bad = steps < 0 if coarse else steps <= 0
+    if bad.any() or not span_step > 0:
+        i = int(np.argmax(bad)) + 1 if bad.any() else times.size - 1
+        raise DataError(
+            f"time does not increase at line {lines[i]} ({times[i - 1]:g} s, then {times[i]:g} s)",
+            source=source,
+        )
+    res = time_resolution(times)
+    if not coarse:
+        step = float(np.median(steps))
+        jumps = np.abs(steps - step) > min(res, 0.5 * step) + 0.1 * step
+        if jumps.any():
+            i = int(np.argmax(jumps)) + 1
+            raise DataError(
+                f"non-uniform time: the step before line {lines[i]} is {steps[i - 1]:.6g} s, "
+                f"the median step {step:.6g} s (dropped or repeated frames?)",
+                source=source,
+            )
+    span_rate = 1.0 / span_step
+    if rate is None:
+        for decimals in range(4):
+            candidate = round(span_rate, decimals)
+            if candidate > 0 and _deviation(times, candidate) <= res + 1e-9:
+                return float(times[0]), candidate
+        return float(times[0]), span_rate
+    if rate_name is not None and _deviation(times, rate) > res + 0.25 / rate:
+        raise DataError(
+            f"the time column advances at {span_rate:.6g} Hz but {rate_name} says {rate:g} Hz; "
+            "pass rate=... to choose",
+            source=source,
+        )
+    return float(times[0]), rate
+
+
+def check_frame_numbers(frames: NDArray[np.float64], *, source: str, lines: Sequence[int]) -> None:
+    """Require a frame-number column to advance by one constant step (if it is filled).
+
+    Parameters
+    ----------
+    frames : ndarray, shape (N,)
+        The frame numbers, NaN for blank cells; a column with a blank cell is ignored.
+    source : str
+        File name for error messages.
+    lines : sequence of int
+        The file line of each value.
+
+    Raises
+    ------
+    DataError
+        If the numbers do not increase by the same step throughout.
+    """
+    if frames.size < 2 or np.isnan(frames).any():
+        return
+    steps = np.diff(frames)
+    usual = np.median(steps)  # the step most rows take: the odd one out is the jump
+    bad = np.flatnonzero((steps <= 0) | (steps != usual))
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise DataError(
+            f"frame numbers jump at line {lines[i]} ({frames[i - 1]:g}, then {frames[i]:g}): "
+            "missing or repeated frames",
+            source=source,
+        )
+
+
+def unit_warning(markers: MarkerTrajectories, skip: Sequence[str] = ()) -> str | None:
+    """A message if the markers' spacing is implausible for their declared unit.
+
+    Parameters
+    ----------
+    markers : MarkerTrajectories
+        The markers as read.
+    skip : sequence of str
+        Names that are not markers (model outputs), left out.
+
+    Returns
+    -------
+    str or None
+        A message when the median distance between distinct markers is under 2 mm
+        (smaller than a marker: coordinates in metres declared as mm?) or over
+        20 m (larger than a capture volume: mm declared as m?); else None.
+    """
+    others = set(skip)
+    keep = [i for i, n in enumerate(markers.names) if n not in others]
+    if len(keep) < 2:
+        return None
+    x = markers.positions[:, keep]
+    frames = np.unique(np.linspace(0, markers.n_frames - 1, min(markers.n_frames, 20)).astype(int))
+    dists = []
+    for f in frames:  # a few frames are enough for the order of magnitude
+        p = x[f][np.isfinite(x[f]).all(axis=1)]
+        if len(p) >= 2:
+            d = np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(len(p), 1)]
+            dists.append(d[d > 0])
+    d_all = np.concatenate(dists) if dists else np.empty(0)
+    if d_all.size == 0:
+        return None
+    median_mm = float(np.median(d_all)) * UNITS_IN_MM[markers.units]
+    if median_mm < 2.0:
+        hint = "smaller than a marker"
+    elif median_mm > 20000.0:
+        hint = "larger than a motion-capture volume"
+    else:
+        return None
+    return (
+        f"{markers.source}: the median distance between markers is "
+        f"{median_mm / UNITS_IN_MM[markers.units]:.3g} {markers.units}, {hint}: "
+        "is the declared unit right? (pass units=... to override)"
+    )

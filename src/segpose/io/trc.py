@@ -10,9 +10,18 @@ Layout read and written::
     (optional blank line)
     <frame>  <time s>  x y z of each marker ...
 
+Variants read as well: CRLF or CR line endings, a UTF-8 byte-order mark, trailing
+tabs or spaces (BTK/Mokka end every row with a space), header keywords in any
+order, marker names in consecutive cells instead of every third one, no
+``X1 Y1 Z1`` line, blank lines anywhere in the data, space-separated files (where
+a missing value cannot be blank).
+
 A blank cell is a missing coordinate (NaN). Every data row must have
 ``2 + 3 × NumMarkers`` cells (trailing empty cells beyond that are ignored);
 any other count is a ragged row and a :class:`~segpose.errors.DataError`.
+The ``Time`` column must be uniform and agree with ``DataRate`` (see
+:func:`~segpose.io._common.check_clock`); the ``Frame#`` column must advance by a
+constant step.
 """
 
 from __future__ import annotations
@@ -24,7 +33,13 @@ import numpy as np
 
 from ..data import MarkerTrajectories
 from ..errors import DataError
-from ._common import existing_file, normalise_units
+from ._common import (
+    check_clock,
+    check_frame_numbers,
+    existing_file,
+    normalise_units,
+    printed_resolution,
+)
 
 
 def _cells(line: str, tabs: bool = True) -> list[str]:
@@ -33,7 +48,55 @@ def _cells(line: str, tabs: bool = True) -> list[str]:
     return line.rstrip("\r\n").split("\t") if tabs else line.split()
 
 
-def read_trc(path: str | Path, *, units: str | None = None) -> MarkerTrajectories:
+def _float(cell: str) -> bool:
+    """Whether numpy reads ``cell`` as a float (a blank cell is NaN)."""
+    try:
+        np.array([cell or "nan"]).astype(np.float64)
+    except ValueError:
+        return False
+    return True
+
+
+def _is_data_row(cells: list[str]) -> bool:
+    filled = [c.strip() for c in cells if c.strip()]
+    return len(filled) >= 2 and all(_float(c) for c in filled)
+
+
+def _header_int(header: dict[str, str], key: str, src: str, default: int | None = None) -> int:
+    text = header.get(key, "")
+    if not text and default is not None:
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        raise DataError(f"bad TRC header: {key} is {text!r}, not a number", source=src) from None
+    if not np.isfinite(value) or value != int(value):
+        raise DataError(f"bad TRC header: {key} is {text!r}, not a whole number", source=src)
+    return int(value)
+
+
+def _marker_names(cells: list[str], n_markers: int, src: str) -> list[str]:
+    """Marker names of line 4: above each marker's X column, or in consecutive cells."""
+    filled = [(j, c.strip()) for j, c in enumerate(cells) if c.strip()]
+    if len(filled) == n_markers and all(j % 3 == 0 for j, _ in filled):
+        return [c for _, c in filled]
+    if len(filled) == n_markers and [j for j, _ in filled] == list(range(n_markers)):
+        return [c for _, c in filled]
+    if all(j % 3 == 0 for j, _ in filled):
+        raise DataError(
+            f"header says NumMarkers={n_markers} but line 4 names {len(filled)} markers",
+            source=src,
+        )
+    raise DataError(
+        f"line 4 names {len(filled)} markers in columns {[j + 3 for j, _ in filled]}: "
+        "each name must be above its marker's X column (every third column from column 3)",
+        source=src,
+    )
+
+
+def read_trc(
+    path: str | Path, *, units: str | None = None, rate: float | None = None
+) -> MarkerTrajectories:
     """Read a TRC file into :class:`~segpose.data.MarkerTrajectories`.
 
     Parameters
@@ -43,19 +106,23 @@ def read_trc(path: str | Path, *, units: str | None = None) -> MarkerTrajectorie
     units : str, optional
         Override the header's ``Units`` (the positions are taken to be in these units);
         default None keeps the header's unit.
+    rate : float, optional
+        Override ``DataRate`` in Hz (default None: the header's, checked against
+        the ``Time`` column; from the ``Time`` column when the header has none).
 
     Returns
     -------
     MarkerTrajectories
         The ``NumMarkers`` markers, shape (T, n, 3), in the header's ``Units`` (or
         ``units``), at ``DataRate`` Hz, starting at the first row's ``Time`` in
-        seconds (0 if blank); NaN where a cell is blank.
+        seconds (0 if the column is blank); NaN where a cell is blank.
 
     Raises
     ------
     DataError
-        Missing file, malformed header, unknown unit, ragged row or non-numeric cell
-        (naming the file and the line).
+        Missing file, malformed header, no or unknown unit, ragged row, non-numeric
+        cell (naming the line and marker), a time column that is not uniform or
+        contradicts ``DataRate``, frame numbers that jump.
 
     Warns
     -----
@@ -64,39 +131,62 @@ def read_trc(path: str | Path, *, units: str | None = None) -> MarkerTrajectorie
     """
     p = existing_file(path)
     src = str(p)
-    lines = p.read_text(encoding="utf-8", errors="replace").splitlines()
-    if len(lines) < 5 or not lines[0].startswith("PathFileType"):
+    lines = p.read_text(encoding="utf-8-sig", errors="replace").splitlines()
+    if len(lines) < 4 or not lines[0].startswith("PathFileType"):
         raise DataError("not a TRC file (first line must start with 'PathFileType')", source=src)
     tabs = "\t" in lines[1]
     keys = [c.strip() for c in _cells(lines[1], tabs)]
     vals = [c.strip() for c in _cells(lines[2], tabs)]
+    while keys and not keys[-1]:
+        keys.pop()
+    while vals and not vals[-1]:
+        vals.pop()
+    if len(keys) != len(vals):
+        raise DataError(
+            f"bad TRC header: line 2 has {len(keys)} keywords, line 3 has {len(vals)} values",
+            source=src,
+        )
     header = dict(zip(keys, vals))
-    try:
-        rate = float(header["DataRate"])
-        n_markers = int(header["NumMarkers"])
-        n_frames_header = int(header.get("NumFrames", "-1"))
-    except (KeyError, ValueError) as exc:
-        raise DataError(f"bad TRC header (DataRate, NumMarkers): {exc}", source=src) from None
-    file_units = units if units is not None else header.get("Units", "")
-    unit = normalise_units(file_units, src)
+    if "NumMarkers" not in header:
+        raise DataError("bad TRC header: no NumMarkers", source=src)
+    n_markers = _header_int(header, "NumMarkers", src)
+    if n_markers < 1:
+        raise DataError(f"the TRC header says NumMarkers={n_markers}: no marker", source=src)
+    n_frames_header = _header_int(header, "NumFrames", src, default=-1)
+    declared: float | None = None
+    if header.get("DataRate", ""):
+        try:
+            declared = float(header["DataRate"])
+        except ValueError:
+            raise DataError(
+                f"bad TRC header: DataRate is {header['DataRate']!r}, not a number", source=src
+            ) from None
+        if not declared > 0:
+            declared = None  # "0" or negative: take the rate from the Time column
+    if units is None and not header.get("Units", ""):
+        raise DataError(
+            "the TRC header declares no Units, so the length unit is unknown; "
+            "pass units='mm' (or 'cm', 'm')",
+            source=src,
+        )
+    unit = normalise_units(units if units is not None else header["Units"], src)
     name_cells = _cells(lines[3], tabs)[2:]
-    if tabs:
-        names = [c.strip() for c in name_cells[0::3]][:n_markers]
-        names = [n for n in names if n]
-    else:
-        names = name_cells[:n_markers]
+    names = name_cells[:n_markers] if not tabs else _marker_names(name_cells, n_markers, src)
     if len(names) != n_markers:
         raise DataError(
             f"header says NumMarkers={n_markers} but line 4 names {len(names)} markers", source=src
         )
     width = 2 + 3 * n_markers
+    # Line 5 names the coordinates (X1 Y1 Z1 …); a writer that leaves it out
+    # starts the data there, and skipping it would lose the first frame.
+    first = 4 if len(lines) > 4 and _is_data_row(_cells(lines[4], tabs)) else 5
     rows: list[list[str]] = []
-    first = 5
+    linenos: list[int] = []
     for lineno, line in enumerate(lines[first:], start=first + 1):
         if not line.strip():
             continue
-        cells = _cells(line, tabs)
-        if len(cells) > width and not any(c.strip() for c in cells[width:]):
+        cells = [c.strip() for c in _cells(line, tabs)]
+        if len(cells) > width and not any(cells[width:]):
             cells = cells[:width]
         if len(cells) != width:
             raise DataError(
@@ -105,6 +195,7 @@ def read_trc(path: str | Path, *, units: str | None = None) -> MarkerTrajectorie
                 source=src,
             )
         rows.append(cells)
+        linenos.append(lineno)
     if not rows:
         raise DataError("no data rows", source=src)
     if n_frames_header >= 0 and n_frames_header != len(rows):
@@ -115,12 +206,28 @@ def read_trc(path: str | Path, *, units: str | None = None) -> MarkerTrajectorie
     table = np.array(rows, dtype=object)
     table[table == ""] = "nan"
     try:
-        data = np.char.strip(table.astype(str)).astype(np.float64)
-    except ValueError as exc:
-        raise DataError(f"non-numeric cell in the data rows: {exc}", source=src) from None
+        data = table.astype(str).astype(np.float64)
+    except ValueError:
+        k, j = next(
+            (k, j) for k, row in enumerate(rows) for j, c in enumerate(row) if not _float(c)
+        )
+        what = ("the frame number", "the time")[j] if j < 2 else "a coordinate"
+        raise DataError(
+            f"non-numeric cell at line {linenos[k]}, column {j + 1} ({what}): {rows[k][j]!r}",
+            source=src,
+            marker=None if j < 2 else names[(j - 2) // 3],
+        ) from None
+    check_frame_numbers(data[:, 0], source=src, lines=linenos)
+    start, data_rate = check_clock(
+        data[:, 1],
+        rate if rate is not None else declared,
+        source=src,
+        lines=linenos,
+        rate_name=None if rate is not None else ("DataRate" if declared is not None else None),
+        printed=printed_resolution([r[1] for r in rows]),
+    )
     positions = data[:, 2:].reshape(len(rows), n_markers, 3)
-    start = float(data[0, 1]) if np.isfinite(data[0, 1]) else 0.0
-    return MarkerTrajectories(positions, names, rate, unit, start, source=src)
+    return MarkerTrajectories(positions, names, data_rate, unit, start, source=src)
 
 
 def write_trc(path: str | Path, markers: MarkerTrajectories, *, precision: int = 6) -> Path:

@@ -5,12 +5,14 @@ Truth CSV layout (comma-separated, optional ``# units: mm`` line first)::
     time,theta_deg                               ← angle truth: any "<name>_deg" columns
     time,rod_r11,rod_r12,...,rod_r33,rod_x,rod_y,rod_z   ← pose truth of segment "rod"
 
-* ``time`` (or ``time_s``/``t``) in seconds, on the markers' clock, is required.
+* A time column on the markers' clock is required: ``time`` (or ``time_s``/``t``) in
+  seconds, or ``time_ms`` / ``time (ms)`` in milliseconds; it must increase (no blank cell).
 * ``<name>_deg`` columns become ``truth.angles[name]``; the one chosen by
   ``channel`` (default ``theta_deg``, else the first ``_deg`` column) is also
   ``truth.angle_deg``.
 * ``<seg>_r11 … <seg>_r33`` (bone-to-lab rotation, row-major) with ``<seg>_x/_y/_z``
-  (bone origin in the lab, in the ``# units`` of the file, default the markers')
+  (bone origin in the lab, in the unit of those columns — ``rod_x (m)`` or a units
+  row — else the ``# units`` of the file, else the markers')
   become ``truth.poses[seg]``. Both kinds may be in one file.
 * Values are taken as they are where the truth clock equals the marker clock;
   otherwise they are interpolated linearly to the marker times (rotations
@@ -28,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..data import MarkerTrajectories, PoseSeries, Truth, unit_scale
 from ..errors import DataError
 from ._common import as_axis, normalise_units
-from .csv import _TIME, read_table
+from .csv import _TIME, _read_table, time_column
 
 _ROT = [f"r{i}{j}" for i in range(1, 4) for j in range(1, 4)]
 _POSE_COL = re.compile(r"^(?P<seg>.+)_(?P<part>r[123][123]|x|y|z)$")
@@ -96,15 +98,27 @@ def read_truth_csv(
     Raises
     ------
     DataError
-        No time column, no truth column, ``channel`` absent, unknown unit.
+        No time column, a blank or non-increasing time, no truth column,
+        ``channel`` absent, unknown unit.
     """
-    meta, header, data = read_table(path)
+    table = _read_table(path)
+    meta, header, data = table.meta, table.header, table.data
     src = str(path)
-    lower = [h.lower() for h in header]
-    tcol = next((lower.index(t) for t in _TIME if t in lower), None)
-    if tcol is None:
+    found = time_column(header, table.units, src)
+    if found is None:
         raise DataError(f"a truth CSV needs a time column ({'/'.join(_TIME)})", source=src)
-    t = data[:, tcol]
+    tcol = found[0]
+    t = data[:, tcol] * found[1]
+    if np.isnan(t).any():
+        raise DataError(
+            f"blank time at line {table.lines[int(np.argmax(np.isnan(t)))]}", source=src
+        )
+    if (np.diff(t) <= 0).any():
+        i = int(np.argmax(np.diff(t) <= 0)) + 1
+        raise DataError(
+            f"time does not increase at line {table.lines[i]} ({t[i - 1]:g} s, then {t[i]:g} s)",
+            source=src,
+        )
     tol = 0.25 / markers.rate
     angles: dict[str, NDArray] = {}
     for j, h in enumerate(header):
@@ -127,11 +141,20 @@ def read_truth_csv(
         if m and j != tcol:
             segs.setdefault(m["seg"], {})[m["part"]] = j
     poses: dict[str, PoseSeries] = {}
-    units = normalise_units(meta["units"], src) if "units" in meta else markers.units
-    scale = unit_scale(units, markers.units)
+    file_units = normalise_units(meta["units"], src) if "units" in meta else markers.units
     for seg, cols in segs.items():
         if set(cols) != {*_ROT, "x", "y", "z"}:
             continue  # e.g. a marker-like "foo_x" column without rotation: not a pose
+        declared = {u for u in (table.units[cols[c]] for c in "xyz") if u is not None}
+        if len(declared) > 1:
+            raise DataError(f"pose {seg!r}: x, y, z columns in {sorted(declared)}", source=src)
+        units = normalise_units(next(iter(declared)), src) if declared else file_units
+        if declared and "units" in meta and units != file_units:
+            raise DataError(
+                f"pose {seg!r}: columns in {units} but the '# units:' line says {meta['units']!r}",
+                source=src,
+            )
+        scale = unit_scale(units, markers.units)
         vals = _resample(t, data[:, [cols[c] for c in (*_ROT, "x", "y", "z")]], markers.time, tol)
         R = _project_rotations(vals[:, :9].reshape(-1, 3, 3))
         poses[seg] = PoseSeries(
