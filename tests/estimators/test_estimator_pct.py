@@ -287,3 +287,206 @@ def test_blocks_of_frames_give_the_same_result(monkeypatch, tracking, tie_break)
     blocks = PCTEstimator(tracking=tracking, tie_break=tie_break).estimate(mk)
     assert np.array_equal(whole.rotations, blocks.rotations, equal_nan=True)
     assert np.array_equal(whole.diagnostics["alpha"], blocks.diagnostics["alpha"], equal_nan=True)
+
+
+# --- the fast path's building blocks, each against an independent reference ---------
+
+
+def _random_symmetric(rng, count):
+    X = rng.standard_normal((count, 3, 5)) * rng.random((count, 3, 1)) * 30.0
+    return X @ np.swapaxes(X, 1, 2)
+
+
+def test_eigh3_matches_lapack_including_degenerate_matrices():
+    from segpose_plugins.estimators._pct_axes import eigh3
+
+    rng = np.random.default_rng(7)
+    S = _random_symmetric(rng, 3000)
+    Q = np.linalg.qr(rng.standard_normal((8, 3, 3)))[0]
+    special = [
+        np.diag([3.0, 1.0, 2.0]),  # diagonal, unsorted
+        np.diag([2.0, 2.0, 1.0]),  # a double eigenvalue
+        np.eye(3) * 5.0,  # a triple one
+        np.zeros((3, 3)),
+        *(q @ np.diag([1.0, 1.0 + 1e-9, 3.0]) @ q.T for q in Q),  # nearly double
+        np.diag([1e-150, 1.0, 1e150]),  # extreme scales
+    ]
+    S[: len(special)] = special
+    ev, V = eigh3(S)
+    ev0, V0 = np.linalg.eigh(S)
+    norm = np.abs(ev0).max(axis=1, keepdims=True)
+    assert (np.diff(ev, axis=1) >= 0).all()
+    assert (np.abs(ev - ev0) <= 1e-14 * norm).all()
+    assert np.abs(np.swapaxes(V, 1, 2) @ V - np.eye(3)).max() < 1e-14
+    assert (np.abs(S @ V - V * ev[:, None, :]).max(axis=(1, 2)) <= 1e-14 * norm[:, 0]).all()
+    # separated eigenvalues: the same eigenvectors as LAPACK's, up to their signs
+    gap = np.diff(ev0, axis=1).min(axis=1) / np.maximum(norm[:, 0], 1e-300)
+    sep = gap > 1e-3
+    overlap = np.abs(np.einsum("tji,tjk->tik", V0, V))[sep]
+    assert sep.sum() > 2000 and np.abs(overlap - np.eye(3)).max() < 1e-11
+
+
+def test_eigh3_falls_back_to_lapack_when_not_diagonal(monkeypatch):
+    import segpose_plugins.estimators._pct_axes as axes
+
+    S = _random_symmetric(np.random.default_rng(8), 50)
+    monkeypatch.setattr(axes, "JACOBI_SWEEPS", 1)  # nowhere near diagonal: the extra sweeps
+    ev, V = axes.eigh3(S)
+    assert np.abs(S @ V - V * ev[:, None, :]).max() < 1e-12 * np.abs(ev).max()
+    monkeypatch.setattr(axes, "JACOBI_SWEEPS", 0)
+    monkeypatch.setattr(axes, "JACOBI_EXTRA_SWEEPS", 0)  # none diagonal: all LAPACK's
+    ev, V = axes.eigh3(S)
+    ev0, V0 = np.linalg.eigh(S)
+    assert np.array_equal(ev, ev0) and np.array_equal(V, V0)
+
+
+def test_nearest_signed_permutation_on_ties():
+    """Zero and repeated entries (ties between permutations): still a best one."""
+    rng = np.random.default_rng(1)
+    X = np.round(rng.standard_normal((2000, 3, 3)))  # many zeros and equal entries
+    X[:24] = SIGNED_PERMUTATIONS
+    X[24] = 0.0
+    scores = X.reshape(-1, 9) @ SIGNED_PERMUTATIONS.reshape(24, 9).T
+    got = np.take_along_axis(scores, nearest_signed_permutation(X)[:, None], axis=1)[:, 0]
+    assert np.array_equal(got, scores.max(axis=1))
+    assert (nearest_signed_permutation(X[:24]) == np.arange(24)).all()
+
+
+def _features_by_definition(x, vis, p):
+    """[now; rest × visible] features (T, 20, n), written out as in their definition."""
+
+    def centred_products(x, vis):
+        xs = np.where(vis[..., None], x, 0.0)
+        c = xs.sum(axis=1) / np.maximum(vis.sum(axis=1), 1)[:, None]
+        r = np.where(vis[..., None], xs - c[:, None, :], 0.0)
+        X, Y, Z = r[..., 0], r[..., 1], r[..., 2]
+        return np.stack([vis.astype(float), X, Y, Z, X * X, Y * Y, Z * Z, X * Y, X * Z, Y * Z], 1)
+
+    rest = centred_products(p[None], np.ones((1, len(p)), bool))  # (1, 10, n)
+    return np.concatenate([centred_products(x, vis), rest * vis[:, None, :]], axis=1)
+
+
+def test_stacked_features_and_their_buffer_match_the_definition():
+    from segpose_plugins.estimators._pct_features import FeatureBuffer, stacked_features
+
+    m = make_motion(90, 6, seed=4, artefact_mm=2.0)
+    x = m.markers.positions.copy()
+    x[40:55, 2] = np.nan
+    vis = np.isfinite(x).all(axis=2)
+    p = x[0] - x[0].mean(0)
+    rest = np.ascontiguousarray(moment_features(p[None], np.ones((1, 6), bool))[0])
+    assert np.array_equal(stacked_features(x, vis, rest), _features_by_definition(x, vis, p))
+    # reused over blocks: complete, with gaps, complete again (rest rows rewritten), shorter
+    buffer = FeatureBuffer(30, rest)
+    for s, e in ((0, 30), (30, 60), (60, 90), (0, 30), (60, 75), (30, 60), (0, 30)):
+        got = stacked_features(x[s:e], vis[s:e], rest, buffer)
+        assert np.array_equal(got, _features_by_definition(x[s:e], vis[s:e], p)), (s, e)
+
+
+def test_rest_axes_at_alpha_zero_are_each_frames_own():
+    """The per-pattern rest axes equal those of each frame's own rest tensor at α = 0."""
+    from segpose_plugins.estimators._pct_axes import eigh3
+    from segpose_plugins.estimators._pct_features import stacked_features
+    from segpose_plugins.estimators.pct import (
+        _rest_axes_at_rest_weights,
+        _visibility_patterns,
+        inertia_from_moments,
+    )
+
+    m = make_motion(60, 7, seed=9, artefact_mm=2.0)
+    x = m.markers.positions.copy()
+    x[10:20, 1] = np.nan
+    x[30:35, [0, 5]] = np.nan
+    vis = np.isfinite(x).all(axis=2)
+    p = x[0] - x[0].mean(0)
+    rest = np.ascontiguousarray(moment_features(p[None], np.ones((1, 7), bool))[0])
+    patterns, which = _visibility_patterns(vis)
+    ev, B = _rest_axes_at_rest_weights(patterns, patterns.sum(1).astype(float), rest)
+    w = np.exp(-0.0 * np.ones(vis.shape)) * vis  # the weights at α = 0
+    M = np.matmul(stacked_features(x, vis, rest), w[:, :, None])[:, 10:, 0]
+    ev_own, B_own = eigh3(inertia_from_moments(M, vis.sum(1).astype(float)))
+    assert len(patterns) == 3
+    assert np.array_equal(ev[which], ev_own) and np.array_equal(B[which], B_own)
+
+
+def _rows(seed=17, frames=400):
+    from segpose_plugins.estimators._pct_features import stacked_features
+    from segpose_plugins.estimators._pct_objective import Rows, displacement_scores
+
+    m = make_motion(frames, 9, seed=seed, artefact_mm=3.0, noise_mm=0.2)
+    x = m.markers.positions
+    vis = np.ones(x.shape[:2], bool)
+    p = x[0] - x[0].mean(0)
+    rest = np.ascontiguousarray(moment_features(p[None], np.ones((1, 9), bool))[0])
+    u, _ = displacement_scores(p, x, vis)
+    return Rows(u, stacked_features(x, vis, rest), np.full(frames, 9.0))
+
+
+def test_refinement_kernels_agree_with_the_grid_and_with_themselves():
+    from segpose_plugins.estimators._pct_objective import gap_and_slope_of, gap_of
+
+    rows = _rows()
+    a = np.random.default_rng(2).random((len(rows.nv), 2)) * 5
+    g = gap_of(rows, a[:, 0])
+    g_grid = gap_at(a[:, :1], rows.u, rows.feats, rows.nv)[:, 0]  # the chunked grid path
+    assert np.allclose(g, g_grid, rtol=0, atol=1e-12 * np.abs(g_grid).max())
+    for t in range(0, 400, 97):  # and eq. 3 by eigenvalues (rest = the stacked rows 10–19)
+        w = np.exp(-a[t, 0] * rows.u[t])
+        F = rows.feats[t]
+        pts_now = F[1:4].T  # centred positions now, and at rest
+        pts_rest = F[11:14].T
+        ref = eigen_norm(pts_now, w) - eigen_norm(pts_rest, w)
+        assert g[t] == pytest.approx(ref, rel=1e-10, abs=1e-9 * abs(eigen_norm(pts_rest, w)))
+    # several α per row share one product, rounding as one α at a time
+    G, D = gap_and_slope_of(rows, a)
+    for j in range(2):
+        gj, dj = gap_and_slope_of(rows, a[:, j])
+        assert np.array_equal(G[:, j], gj) and np.array_equal(D[:, j], dj)
+    g1, _ = gap_and_slope_of(rows, a[:, 0])
+    assert np.allclose(g1, g, rtol=0, atol=1e-12 * np.abs(g).max())
+
+
+def _plain_illinois(fun, a, b, fa, fb, steps):
+    """The textbook vectorised Illinois: every row, every step."""
+    for _ in range(steps):
+        den = fb - fa
+        c = np.where(den != 0, b - fb * (b - a) / np.where(den != 0, den, 1.0), b)
+        c = np.clip(c, np.minimum(a, b), np.maximum(a, b))
+        fc = fun(c)
+        cross = np.signbit(fc) != np.signbit(fb)
+        a, fa = np.where(cross, b, a), np.where(cross, fb, 0.5 * fa)
+        b, fb = c, fc
+    return b, fb
+
+
+@pytest.mark.parametrize("steps", [1, 4, 10, 25])
+def test_illinois_leaving_fixed_points_is_exact(steps):
+    """Rows leaving the batch at an exact zero end where all the steps take them."""
+    from segpose_plugins.estimators._pct_objective import gap_and_slope_of, gap_of
+    from segpose_plugins.estimators._pct_search import _gap_only, _illinois, _slope_and_gap
+
+    rows = _rows(seed=17, frames=1000)
+    grid = np.linspace(0.0, 5.0, 32)
+    g = gap_at(np.broadcast_to(grid, (1000, 32)), rows.u, rows.feats, rows.nv)
+    change = np.signbit(g[:, :-1]) != np.signbit(g[:, 1:])
+    r = np.flatnonzero(change.any(axis=1))
+    k = np.argmax(change[r], axis=1)
+    sub = rows.take(r)
+    args = (grid[k], grid[k + 1], g[r, k], g[r, k + 1])
+    b, fb, _ = _illinois(sub, _gap_only, *args, None, steps)
+    b0, fb0 = _plain_illinois(lambda c: gap_of(sub, c), *args, steps)
+    assert len(r) > 100 and np.array_equal(b, b0) and np.array_equal(fb, fb0)
+    if steps == 10:
+        assert (fb == 0).mean() > 0.5  # the exit is exercised
+    # on dg/dα, with its second value (g) where the iteration ends
+    lo, hi = grid[np.zeros(1000, int)], grid[np.ones(1000, int)]
+    _, slo = gap_and_slope_of(rows, lo)
+    g_hi, shi = gap_and_slope_of(rows, hi)
+    ok = np.flatnonzero(np.signbit(slo) != np.signbit(shi))
+    sub = rows.take(ok)
+    b, fb, gb = _illinois(sub, _slope_and_gap, lo[ok], hi[ok], slo[ok], shi[ok], g_hi[ok], steps)
+    b0, fb0 = _plain_illinois(
+        lambda c: gap_and_slope_of(sub, c)[1], lo[ok], hi[ok], slo[ok], shi[ok], steps
+    )
+    assert len(ok) > 5 and np.array_equal(b, b0) and np.array_equal(fb, fb0)
+    assert np.array_equal(gb, gap_and_slope_of(sub, b0)[0])

@@ -20,7 +20,11 @@ marker subset.
   error can propagate from frame to frame.
 
 Both rules depend only on rotations, so they are invariant to a global rigid
-move of the input and to the order of the markers.
+move of the input and to the order of the markers. They also make the rotation
+independent of the eigen-solver's conventions: the raw eigenvectors
+(:func:`eigh3`, cyclic Jacobi) are only defined up to the signed permutations
+that the rules choose among, so ``handedness_fixed`` and ``axes_flipped`` describe
+that solver's raw output, and the pose does not depend on them.
 
 How well the axes are determined
 --------------------------------
@@ -60,6 +64,85 @@ SIGNED_PERMUTATIONS = _proper_signed_permutations()
 _FLAT = SIGNED_PERMUTATIONS.reshape(24, 9)
 _IS_PERM_IDENTITY = np.all(np.abs(SIGNED_PERMUTATIONS) == np.eye(3), axis=(1, 2))
 _N_FLIPPED = (SIGNED_PERMUTATIONS.sum(axis=1) < 0).sum(axis=1)
+
+
+#: Cyclic Jacobi sweeps of :func:`eigh3` before its convergence check (the method
+#: converges quadratically: a 3 × 3 symmetric matrix is diagonal to rounding after 3–4).
+JACOBI_SWEEPS = 4
+#: ... and at most this many more for the matrices not yet diagonal (LAPACK takes any left).
+JACOBI_EXTRA_SWEEPS = 4
+_PAIRS = ((0, 1), (0, 2), (1, 2))
+
+
+def _jacobi_sweeps(d: list[NDArray], off: dict, V: NDArray, sweeps: int) -> None:
+    """``sweeps`` cyclic Jacobi sweeps, in place: diagonal ``d``, off-diagonal ``off``, vectors ``V``."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for _ in range(sweeps):
+            for p, q in _PAIRS:
+                r = 3 - p - q
+                apq = off[p, q]
+                # The rotation that zeroes apq, the smaller angle (Rutishauser). A huge
+                # θ overflows θ² to give t = 0 instead of a negligible ~1/(2θ); apq = 0
+                # (θ = ±∞, or NaN for equal diagonals) needs no rotation.
+                theta = (d[q] - d[p]) / (2.0 * apq)
+                t = np.copysign(1.0, theta) / (np.abs(theta) + np.sqrt(theta * theta + 1.0))
+                t = np.where(apq != 0, t, 0.0)
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                tap = t * apq
+                d[p] -= tap
+                d[q] += tap
+                apq[...] = 0.0
+                rp, rq = (min(r, p), max(r, p)), (min(r, q), max(r, q))
+                arp, arq = off[rp], off[rq]
+                off[rp], off[rq] = c * arp - s * arq, s * arp + c * arq
+                vp, vq = V[:, p], V[:, q]
+                V[:, p], V[:, q] = c * vp - s * vq, s * vp + c * vq
+
+
+def eigh3(S: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Eigenvalues (B, 3), ascending, and unit eigenvectors (B, 3, 3) as columns, of symmetric S.
+
+    Cyclic Jacobi rotations, vectorised over the matrices (for a few 3 × 3
+    matrices LAPACK's ``syevd``, which ``np.linalg.eigh`` calls one matrix at a
+    time, spends its time in call overhead). Like LAPACK's, the result is
+    accurate to about ε ‖S‖ / gap; the eigenvectors' signs are those the
+    rotations from the identity give (LAPACK's are its own: any sign is a valid
+    raw axis, see :func:`right_handed` and :func:`track_axes`). A matrix not
+    diagonal to rounding after :data:`JACOBI_SWEEPS` +
+    :data:`JACOBI_EXTRA_SWEEPS` sweeps (none seen) is left to ``np.linalg.eigh``.
+    """
+    n = S.shape[0]
+    d = [S[:, k, k].copy() for k in range(3)]
+    off = {(p, q): S[:, p, q].copy() for p, q in _PAIRS}
+    V = np.zeros((3, 3, n))
+    V[0, 0] = V[1, 1] = V[2, 2] = 1.0
+    _jacobi_sweeps(d, off, V, JACOBI_SWEEPS)
+    scale = np.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+    left = np.flatnonzero(_not_diagonal(off, scale))
+    if len(left):
+        d2, off2, V2 = [v[left] for v in d], {k: v[left] for k, v in off.items()}, V[:, :, left]
+        _jacobi_sweeps(d2, off2, V2, JACOBI_EXTRA_SWEEPS)
+        for k in range(3):
+            d[k][left] = d2[k]
+        V[:, :, left] = V2
+        still = left[_not_diagonal(off2, scale[left])]
+    # ascending, stable (equal eigenvalues keep their order): a sorting network
+    for i, j in ((0, 1), (1, 2), (0, 1)):
+        swap = d[i] > d[j]
+        d[i], d[j] = np.where(swap, d[j], d[i]), np.where(swap, d[i], d[j])
+        V[:, i], V[:, j] = np.where(swap, V[:, j], V[:, i]), np.where(swap, V[:, i], V[:, j])
+    ev = np.stack(d, axis=1)
+    E = np.ascontiguousarray(V.transpose(2, 0, 1))
+    if len(left) and len(still):
+        ev[still], E[still] = np.linalg.eigh(S[still])
+    return ev, E
+
+
+def _not_diagonal(off: dict, scale: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Matrices whose off-diagonal entries exceed rounding relative to the diagonal's norm."""
+    size = np.sqrt(off[0, 1] ** 2 + off[0, 2] ** 2 + off[1, 2] ** 2)
+    return np.asarray(~(size <= 4 * np.finfo(float).eps * scale))
 
 
 def relative_eigengap(ev: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -140,6 +223,10 @@ for _i, _S in enumerate(SIGNED_PERMUTATIONS):
     _CODE_TO_INDEX[_p * 8 + _neg @ [1, 2, 4]] = _i
 
 
+_MATCHED = 3 * _PERMS.T + np.arange(3)[:, None]  # (3, 6): flat index of X[perm[j], j]
+_ODD_PERMUTATION = _PARITY < 0
+
+
 def nearest_signed_permutation(X: NDArray[np.float64]) -> NDArray[np.intp]:
     """Index (into :data:`SIGNED_PERMUTATIONS`) maximising ⟨S, X⟩ for each X (..., 3, 3).
 
@@ -148,21 +235,21 @@ def nearest_signed_permutation(X: NDArray[np.float64]) -> NDArray[np.intp]:
     reverses the smallest one.
     """
     shape = X.shape[:-2]
-    Xf = X.reshape(-1, 3, 3)
-    e = Xf[:, _PERMS, np.arange(3)]  # (B, 6, 3) matched entries
-    a = np.abs(e)
-    neg = np.signbit(e)
-    wrong = (neg.sum(axis=2) % 2 == 1) != (_PARITY < 0)[None, :]
-    weakest = np.argmin(a, axis=2)
-    score = a.sum(axis=2) - np.where(
-        wrong, 2.0 * np.take_along_axis(a, weakest[..., None], 2)[..., 0], 0.0
-    )
-    best = np.argmax(score, axis=1)
-    rows = np.arange(len(Xf))
-    neg_b = neg[rows, best]
-    flip = wrong[rows, best]
-    neg_b[flip, weakest[rows, best][flip]] ^= True
-    code = best * 8 + neg_b.astype(np.intp) @ np.array([1, 2, 4])
+    Xt = np.ascontiguousarray(X.reshape(-1, 9).T)  # (9, B): each entry one contiguous row
+    e = [Xt[_MATCHED[j]] for j in range(3)]  # matched entry j of each permutation, (6, B)
+    a = [np.abs(v) for v in e]
+    neg = [np.signbit(v) for v in e]
+    wrong = (neg[0] ^ neg[1] ^ neg[2]) != _ODD_PERMUTATION[:, None]
+    score = a[0] + a[1] + a[2]
+    score -= np.where(wrong, 2.0 * np.minimum(a[0], np.minimum(a[1], a[2])), 0.0)
+    best = np.argmax(score, axis=0)
+    cols = np.arange(Xt.shape[1])
+    e_b = Xt[_MATCHED[:, best], cols]  # (3, B): the best permutation's entries
+    neg_b = np.signbit(e_b)
+    flip = wrong[best, cols]
+    weakest = np.argmin(np.abs(e_b), axis=0)
+    neg_b[weakest[flip], cols[flip]] ^= True
+    code = best * 8 + neg_b[0] + 2 * neg_b[1] + 4 * neg_b[2]
     return _CODE_TO_INDEX[code].reshape(shape)
 
 

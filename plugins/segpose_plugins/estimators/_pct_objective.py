@@ -33,8 +33,8 @@ and ``m`` the number of visible markers, the inertia tensor is
 ``I = m (tr C · 1 − C)``; its eigenvalue norm (eq. 3) is its Frobenius norm,
 ``Λ = m √(tr(C)² + ‖C‖²_F)``.
 
-Global minimum
---------------
+Global minimum (:mod:`._pct_search`)
+------------------------------------
 F is multimodal in α. It is evaluated on a grid over every frame at once. If
 ``g = Λ_s − Λ_0`` changes sign, its first root (smallest α) is refined by the
 Illinois method to machine precision (F = 0 there). Otherwise the grid minima
@@ -60,9 +60,21 @@ exact minimiser jumps from frame to frame at random. Among the tied α:
 Both are deterministic and invariant (rigid moves, marker order, units: σ is
 converted to the data's units). σ = 0 with ``"smallest_alpha"`` is the rule of
 the first version (ties within rounding, smallest α).
+
+Evaluation
+----------
+The moments of weights ``w`` are ``features @ w``: one product per frame, with
+its features now and at rest stacked (:mod:`._pct_features`, built feature-major
+in contiguous passes; :class:`Rows` holds a search's frames). The
+covariance arithmetic follows the order of the plain expressions (in place on
+the grid, on contiguous moment-first arrays for the refinements), so a frame's
+values depend neither on the layout nor on the other frames of its batch.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -70,6 +82,9 @@ from numpy.typing import NDArray
 from segpose.geometry import fit_rigid
 
 from ._pct_axes import covariance_relative_gap
+from ._pct_features import moment_features as moment_features  # re-exported
+
+_F = NDArray[np.float64]
 
 #: Two values of α tie when their |Λ_s − Λ_0| differ by less than TIE_RTOL × the
 #: smaller plus TIE_ATOL × Λ_0 (rounding level: Λ is accurate to ~1e-15 relative).
@@ -82,13 +97,34 @@ NOISE_KAPPA = 2.0
 TIE_BREAKS = ("conditioning", "smallest_alpha")
 #: Displacements below this × the cluster's RMS radius count as zero (rigid).
 RIGID_RTOL = 1e-9
-#: Illinois steps on a sign-change bracket (converged to double precision after ~8 in tests).
-ROOT_STEPS = 10
-#: Grid minima of |Λ_s − Λ_0| refined per frame without a root (the lowest ones).
-MAX_LOCAL_MINIMA = 3
-#: Frames × α values per block in the evaluation of Λ (keeps the weights in cache):
-#: 256 frames of a 32-point grid, all frames of a one-α refinement step at once.
+#: Frames × α values per chunk of the grid's evaluation of Λ (keeps its weights and
+#: moments in cache): 256 frames of a 32-point grid.
 CHUNK = 256 * 32
+
+
+class Rows(NamedTuple):
+    """The frames of an α search, one per row.
+
+    ``u`` (B, n) relative displacements, ``feats`` (B, 20, n) the moment
+    features now and at rest stacked per row
+    (:func:`~._pct_features.stacked_features`), ``nv``
+    (B,) the numbers of visible markers.
+    """
+
+    u: _F
+    feats: _F
+    nv: _F
+
+    def take(self, index: NDArray[np.intp] | NDArray[np.bool_]) -> Rows:
+        """The rows ``index`` (integer or boolean), features kept feature-major.
+
+        ``np.take`` along the rows of the (20, B, n) layout of the stacked features
+        copies about 1.6× faster than indexing the (B, 20, n) view.
+        """
+        if index.dtype == bool:
+            index = np.flatnonzero(index)
+        feats = np.take(self.feats.transpose(1, 0, 2), index, axis=1).transpose(1, 0, 2)
+        return Rows(self.u[index], feats, self.nv[index])
 
 
 def displacement_scores(
@@ -107,7 +143,7 @@ def displacement_scores(
     delta = np.sqrt(resid[..., 0] + resid[..., 1] + resid[..., 2])  # |fitted − x|
     if not all_visible:
         delta[~vis] = 0.0
-    delta = np.nan_to_num(delta, nan=0.0)
+    delta = np.nan_to_num(delta, nan=0.0, copy=False)
     radius = np.sqrt(
         (vis * (p**2).sum(axis=1)[None, :]).sum(axis=1) / np.maximum(vis.sum(axis=1), 1)
     )
@@ -115,50 +151,6 @@ def displacement_scores(
     rigid = dmax <= RIGID_RTOL * radius
     u = np.where(rigid[:, None], 0.0, delta / np.where(rigid, 1.0, dmax)[:, None])
     return u, R
-
-
-def moment_features(
-    x: NDArray[np.float64], vis: NDArray[np.bool_], out: NDArray[np.float64] | None = None
-) -> NDArray[np.float64]:
-    """Per-marker moment features (T, 10, n): 1, x, y, z, xx, yy, zz, xy, xz, yz (0 where missing).
-
-    Positions are first centred on each frame's unweighted visible centroid so
-    that the covariance does not suffer from cancellation far from the origin.
-    The moments of weights ``w`` (T, n) are then ``features @ w``. Missing
-    markers have all-zero features, so they never weigh in. ``out`` (T, 10, n),
-    if given, receives the features (saves a copy when stacking feature sets).
-    """
-    T, n, _ = x.shape
-    all_visible = bool(vis.all())  # then the masks below are identities: skip them
-    xs = x if all_visible else np.where(vis[..., None], x, 0.0)
-    c = xs.sum(axis=1) / np.maximum(vis.sum(axis=1), 1)[:, None]
-    if out is None:
-        out = np.empty((T, 10, n))
-    out[:, 0] = vis
-    centred = xs - c[:, None, :]
-    out[:, 1:4] = np.swapaxes(
-        centred if all_visible else np.where(vis[..., None], centred, 0.0), 1, 2
-    )
-    X, Y, Z = out[:, 1], out[:, 2], out[:, 3]
-    np.multiply(X, X, out=out[:, 4])
-    np.multiply(Y, Y, out=out[:, 5])
-    np.multiply(Z, Z, out=out[:, 6])
-    np.multiply(X, Y, out=out[:, 7])
-    np.multiply(X, Z, out=out[:, 8])
-    np.multiply(Y, Z, out=out[:, 9])
-    return out
-
-
-def rest_moment_features(
-    p: NDArray[np.float64], vis: NDArray[np.bool_], out: NDArray[np.float64] | None = None
-) -> NDArray[np.float64]:
-    """Moment features (T, 10, n) of the rest configuration ``p`` (n, 3), masked by ``vis``.
-
-    ``p`` is centred on its centroid, so no per-frame centring is needed.
-    ``out`` as for :func:`moment_features`.
-    """
-    one = np.ones((1, p.shape[0]), bool)
-    return np.multiply(moment_features(p[None], one)[0][None], vis[:, None, :], out=out)
 
 
 def covariance_from_moments(M: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -176,18 +168,45 @@ def covariance_from_moments(M: NDArray[np.float64]) -> NDArray[np.float64]:
     return C
 
 
-def _covariance_entries(M: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
-    """The weighted covariance's entries xx, yy, zz, xy, xz, yz from moments ``M`` (B, 10, ...)."""
-    inv = 1.0 / M[:, 0]
-    mx, my, mz = M[:, 1] * inv, M[:, 2] * inv, M[:, 3] * inv
-    return (
-        M[:, 4] * inv - mx * mx,
-        M[:, 5] * inv - my * my,
-        M[:, 6] * inv - mz * mz,
-        M[:, 7] * inv - mx * my,
-        M[:, 8] * inv - mx * mz,
-        M[:, 9] * inv - my * mz,
-    )
+_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # xx, yy, zz, xy, xz, yz
+
+
+def _covariance_entries(m: Sequence[_F] | _F) -> list[_F]:
+    """The weighted covariance's entries xx, yy, zz, xy, xz, yz from the 10 moments ``m``."""
+    inv = np.divide(1.0, m[0])
+    mu = [np.multiply(m[k], inv) for k in (1, 2, 3)]
+    t = np.empty_like(inv)
+    c = []
+    for col, (i, j) in enumerate(_PAIRS, start=4):
+        e = np.multiply(m[col], inv)
+        e -= np.multiply(mu[i], mu[j], out=t)
+        c.append(e)
+    return c
+
+
+def _covariance_norm(m: Sequence[_F] | _F, conditioning: bool = False) -> tuple[_F, _F | None]:
+    """``√(tr(C)² + ‖C‖²_F)`` (Λ / m, eq. 3) and, if asked, the relative eigen-gap.
+
+    ``m`` holds the 10 moments (arrays of one shape). In place, but with the
+    roundings of the plain expressions ``M_k / W − μ_i μ_j``,
+    ``tr C · tr C + (C_xx² + C_yy² + C_zz² + 2 (C_xy² + C_xz² + C_yz²))``.
+    """
+    c = _covariance_entries(m)
+    cxx, cyy, czz, cxy, cxz, cyz = c
+    tr = np.add(cxx, cyy)
+    tr += czz
+    t = np.empty_like(tr)
+    s = np.multiply(cxx, cxx)
+    s += np.multiply(cyy, cyy, out=t)
+    s += np.multiply(czz, czz, out=t)
+    off = np.multiply(cxy, cxy)
+    off += np.multiply(cxz, cxz, out=t)
+    off += np.multiply(cyz, cyz, out=t)
+    off *= 2.0
+    s += off
+    s += np.multiply(tr, tr, out=t)
+    norm = np.sqrt(s, out=s)
+    return norm, covariance_relative_gap(tuple(c), tr, norm) if conditioning else None
 
 
 def lambda_from_moments(
@@ -198,21 +217,46 @@ def lambda_from_moments(
     ``n_visible`` (B,) is the number of markers (the weights are normalised to
     mean 1 over them).
     """
-    lam, _ = _lambda_and_conditioning(M, n_visible, False)
-    return lam
+    norm, _ = _covariance_norm([M[:, k] for k in range(10)])
+    return np.asarray(n_visible.reshape(n_visible.shape + (1,) * (norm.ndim - 1)) * norm)
 
 
-def _lambda_and_conditioning(
-    M: NDArray[np.float64], n_visible: NDArray[np.float64], conditioning: bool
-) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
-    """Λ (as :func:`lambda_from_moments`) and, if asked, the relative eigen-gap, sharing C."""
-    c = _covariance_entries(M)
-    cxx, cyy, czz, cxy, cxz, cyz = c
-    tr = cxx + cyy + czz
-    fro2 = cxx * cxx + cyy * cyy + czz * czz + 2.0 * (cxy * cxy + cxz * cxz + cyz * cyz)
-    nv = n_visible.reshape(n_visible.shape + (1,) * (tr.ndim - 1))
-    norm = np.sqrt(tr * tr + fro2)
-    return np.asarray(nv * norm), covariance_relative_gap(c, tr, norm) if conditioning else None
+def _evaluate(
+    alpha: _F, u: _F, feats: _F, n_visible: _F, conditioning: bool, gap: bool
+) -> tuple[_F, _F | None]:
+    """Λ of the c point sets of ``feats`` (B, 10·c, n) at several α per row, in chunks.
+
+    Returns Λ (B, c, K), or with ``gap`` the first set's Λ minus the second's
+    (B, K); with ``conditioning`` also the smaller of the two sets' relative
+    eigen-gaps (B, K), else None. Chunks of :data:`CHUNK` (row, α) pairs keep
+    the weights in cache without a Python loop over a few frames at a time.
+    """
+    B, K = alpha.shape
+    c = feats.shape[1] // 10
+    if conditioning and c != 2:
+        raise ValueError(f"conditioning needs 2 point sets (now, rest), got {c}")
+    out = np.empty((B, K) if gap else (B, c, K))
+    cond = np.empty((B, K)) if conditioning else None
+    rows = max(1, min(B, CHUNK // max(K, 1)))
+    W = np.empty((rows, u.shape[1], K))
+    # Moments feature-first (10 c, rows, K), written so by the product itself (a
+    # transposed output BLAS takes as it is): each moment is then one contiguous pass.
+    M = np.empty((10 * c, rows, K))
+    for s in range(0, B, rows):
+        e = min(B, s + rows)
+        w = np.multiply(u[s:e, :, None], -alpha[s:e, None, :], out=W[: e - s])
+        np.exp(w, out=w)
+        np.matmul(feats[s:e], w, out=M[:, : e - s].transpose(1, 0, 2))
+        Mb = M.reshape(c, 10, rows, K)[:, :, : e - s]
+        norm, gaps = _covariance_norm([Mb[:, k] for k in range(10)], conditioning)
+        norm *= n_visible[None, s:e, None]  # Λ = m · norm, (c, rows, K)
+        if gap:
+            np.subtract(norm[0], norm[1], out=out[s:e])
+        else:
+            out[s:e] = norm.transpose(1, 0, 2)
+        if cond is not None and gaps is not None:
+            np.minimum(gaps[0], gaps[1], out=cond[s:e])
+    return out, cond
 
 
 def lambda_at(
@@ -230,22 +274,21 @@ def lambda_at(
     (B, K); else None. Evaluated in chunks of ``CHUNK // K`` frames so that the
     (chunk, n, K) weights stay in cache without a Python loop over a few frames at a time.
     """
-    B, K = alpha.shape
-    c = feats.shape[1] // 10
-    out = np.empty((B, c, K))
-    if conditioning and c != 2:
-        raise ValueError(f"conditioning needs 2 point sets (now, rest), got {c}")
-    cond = np.empty((B, K)) if conditioning else None
-    rows = max(1, CHUNK // max(K, 1))
-    for s in range(0, B, rows):
-        e = min(B, s + rows)
-        w = np.exp(u[s:e, :, None] * -alpha[s:e, None, :])  # (b, n, K)
-        M = np.matmul(feats[s:e], w).reshape(e - s, c, 10, K)
-        lam, gap = _lambda_and_conditioning(np.moveaxis(M, 2, 1), n_visible[s:e], conditioning)
-        out[s:e] = lam
-        if cond is not None and gap is not None:
-            np.minimum(gap[:, 0], gap[:, 1], out=cond[s:e])
-    return out, cond
+    return _evaluate(alpha, u, feats, n_visible, conditioning, gap=False)
+
+
+def grid_gap(
+    rows: Rows, alpha: NDArray[np.float64], conditioning: bool = False
+) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    """g = Λ_s − Λ_0 (B, K) at ``alpha`` (B, K), and the conditioning as :func:`lambda_at`."""
+    return _evaluate(alpha, rows.u, rows.feats, rows.nv, conditioning, gap=True)
+
+
+def conditioning_of(rows: Rows, alpha: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Smallest relative eigen-gap of the inertia tensors now and at rest (B, K) at ``alpha``."""
+    cond = grid_gap(rows, alpha, conditioning=True)[1]
+    assert cond is not None
+    return cond
 
 
 def conditioning_at(
@@ -259,27 +302,35 @@ def conditioning_at(
     ``alpha`` (B, K), ``feats`` (B, 20, n) = [now; rest]: the smaller of the two
     tensors' gaps, as the rotation ``R(t) R(0)ᵀ`` needs both eigenvector frames.
     """
-    cond = lambda_at(alpha, u, feats, n_visible, conditioning=True)[1]
-    assert cond is not None
-    return cond
+    return conditioning_of(Rows(u, feats, n_visible), alpha)
 
 
-def _lambda_gradient_sq(M: NDArray[np.float64], M2: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``Σ_i |∂Λ/∂x_i|² / m²`` from moments with weights w (``M``, (B, 10)) and w² (``M2``).
+def _moments(rows: Rows, W: _F) -> _F:
+    """Moments (10, q, B, 2) of the weights ``W`` (B, n, q), now and at rest; moment first.
+
+    Contiguous with the moment first, so that the kernels below run through
+    each moment, or all the covariance entries at once, in one long loop.
+    """
+    B, _, q = W.shape
+    M = np.matmul(rows.feats, W).reshape(B, 2, 10, q)
+    return np.ascontiguousarray(M.transpose(2, 3, 0, 1))
+
+
+def _lambda_gradient_sq(M: _F, M2: _F) -> _F:
+    """``Σ_i |∂Λ/∂x_i|² / m²`` from the moments (10, ...) with weights w (``M``) and w² (``M2``).
 
     With ``r_i = x_i − μ``, ``A = tr C · 1 + C`` and ``s = Λ / m``:
     ``∂Λ/∂x_i = m (2 w_i / (W s)) A r_i`` (the weights held fixed; the centroid
     term vanishes because ``Σ w_i r_i = 0``), so the sum is
     ``4 tr(A² S₂) / (W² s²)`` with ``S₂ = Σ w_i² r_i r_iᵀ``, a moment of the weights w².
     """
-    W = M[:, 0]
-    m = [M[:, k] / W for k in (1, 2, 3)]  # weighted mean μ
-    P = [M2[:, k] for k in (1, 2, 3)]  # Σ w² x
-    pairs = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+    W = M[0]
+    m = [M[k] / W for k in (1, 2, 3)]  # weighted mean μ
+    P = [M2[k] for k in (1, 2, 3)]  # Σ w² x
     c = _covariance_entries(M)
-    s2 = [  # S₂ = Σ w² x xᵀ − μ Pᵀ − P μᵀ + (Σ w²) μ μᵀ, in the order of ``pairs``
-        M2[:, 4 + k] - m[i] * P[j] - P[i] * m[j] + M2[:, 0] * m[i] * m[j]
-        for k, (i, j) in enumerate(pairs)
+    s2 = [  # S₂ = Σ w² x xᵀ − μ Pᵀ − P μᵀ + (Σ w²) μ μᵀ, in the order of ``_PAIRS``
+        M2[4 + k] - m[i] * P[j] - P[i] * m[j] + M2[0] * m[i] * m[j]
+        for k, (i, j) in enumerate(_PAIRS)
     ]
     tr = c[0] + c[1] + c[2]
     a = (c[0] + tr, c[1] + tr, c[2] + tr, c[3], c[4], c[5])  # A = C + tr C · 1
@@ -297,6 +348,14 @@ def _lambda_gradient_sq(M: NDArray[np.float64], M2: NDArray[np.float64]) -> NDAr
     return np.asarray(4.0 * inner / (W * W * norm2))
 
 
+def noise_sd_of(rows: Rows, alpha: NDArray[np.float64], sigma: float) -> NDArray[np.float64]:
+    """:func:`noise_sd` of :class:`Rows` at one α per row (B,)."""
+    w = np.exp(-alpha[:, None] * rows.u)
+    M = _moments(rows, np.stack([w, w * w], axis=2))  # weights w and w²
+    grad = _lambda_gradient_sq(M[:, 0], M[:, 1])
+    return np.asarray(sigma * rows.nv * np.sqrt(grad[:, 0] + grad[:, 1]))
+
+
 def noise_sd(
     alpha: NDArray[np.float64],
     u: NDArray[np.float64],
@@ -312,43 +371,63 @@ def noise_sd(
     static reference this overstates τ by at most √2), the weights held fixed:
     ``τ = σ √(|∇_x Λ_s|² + |∇_p Λ_0|²)``. ``feats`` (B, 20, n) = [now; rest].
     """
-    w = np.exp(-alpha[:, None] * u)
-    MM = np.matmul(feats, np.stack([w, w * w], axis=2))  # (B, 20, 2): weights w and w²
-    now = _lambda_gradient_sq(MM[:, :10, 0], MM[:, :10, 1])
-    rest = _lambda_gradient_sq(MM[:, 10:, 0], MM[:, 10:, 1])
-    return np.asarray(sigma * n_visible * np.sqrt(now + rest))
+    return noise_sd_of(Rows(u, feats, n_visible), alpha, sigma)
 
 
 def gap_at(alpha, u, feats, n_visible):  # type: ignore[no-untyped-def]
     """g = Λ_s − Λ_0 (B, K) for ``feats`` (B, 20, n) = [now; rest]."""
-    lam = lambda_at(alpha, u, feats, n_visible)[0]
-    return lam[:, 0] - lam[:, 1]
+    return grid_gap(Rows(u, feats, n_visible), alpha)[0]
+
+
+def gap_of(rows: Rows, alpha: NDArray[np.float64]) -> NDArray[np.float64]:
+    """g = Λ_s − Λ_0 (B,) at one α per row (a refinement step: no chunks)."""
+    w = np.exp(rows.u * -alpha[:, None])
+    norm, _ = _covariance_norm(_moments(rows, w[:, :, None])[:, 0])
+    norm *= rows.nv[:, None]
+    return np.asarray(norm[:, 0] - norm[:, 1])
 
 
 def _lambda_and_derivative(
-    M: NDArray[np.float64], D: NDArray[np.float64], n_visible: NDArray[np.float64]
+    M: _F, D: _F, n_visible: _F
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Λ and dΛ/dα from moments M (B, 10) and their α-derivatives D (B, 10).
+    """Λ and dΛ/dα from the moments ``M`` (10, ...) and their α-derivatives ``D``.
 
     With raw moments W, P, Q: ``μ = P / W``, ``C = Q / W − μ μᵀ`` and
     ``C' = Q' / W − Q W' / W² − (μ' μᵀ + μ μ'ᵀ)`` with ``μ' = P' / W − P W' / W²``;
     ``Λ' = m² (tr C · tr C' + ⟨C, C'⟩) / Λ``.
     """
-    inv = 1.0 / M[:, 0]
-    dW = D[:, 0] * inv  # W'/W
-    mu = [M[:, k] * inv for k in (1, 2, 3)]
-    dmu = [D[:, k] * inv - mu[k - 1] * dW for k in (1, 2, 3)]
-    pairs = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+    inv = 1.0 / M[0]
+    dW = D[0] * inv  # W'/W
+    mu = [M[k] * inv for k in (1, 2, 3)]
+    dmu = [D[k] * inv - mu[k - 1] * dW for k in (1, 2, 3)]
     C, dC = [], []
-    for col, (i, j) in enumerate(pairs, start=4):
-        q = M[:, col] * inv
+    for col, (i, j) in enumerate(_PAIRS, start=4):
+        q = M[col] * inv
         C.append(q - mu[i] * mu[j])
-        dC.append(D[:, col] * inv - q * dW - (dmu[i] * mu[j] + mu[i] * dmu[j]))
+        dC.append(D[col] * inv - q * dW - (dmu[i] * mu[j] + mu[i] * dmu[j]))
     tr, dtr = C[0] + C[1] + C[2], dC[0] + dC[1] + dC[2]
     fro2 = C[0] ** 2 + C[1] ** 2 + C[2] ** 2 + 2.0 * (C[3] ** 2 + C[4] ** 2 + C[5] ** 2)
     inner = sum(C[k] * dC[k] for k in range(3)) + 2.0 * sum(C[k] * dC[k] for k in range(3, 6))
     root = np.sqrt(tr * tr + fro2)
     return n_visible * root, n_visible * (tr * dtr + inner) / root
+
+
+def gap_and_slope_of(
+    rows: Rows, alpha: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """g = Λ_s − Λ_0 and dg/dα at α per row: ``alpha`` (B,) → (B,), or (B, k) → (B, k).
+
+    The k values of a row share one product (its columns round as with k = 1:
+    BLAS takes every product of two or more columns through the same kernel).
+    """
+    a = alpha[:, None] if alpha.ndim == 1 else alpha
+    k = a.shape[1]
+    # one column of weights at a time: a broadcast over k columns would run in loops of k
+    w = [np.exp(-a[:, j, None] * rows.u) for j in range(k)]
+    M = _moments(rows, np.stack(w + [-rows.u * v for v in w], axis=2))  # (10, 2k, B, 2)
+    lam, dlam = _lambda_and_derivative(M[:, :k], M[:, k:], rows.nv[:, None])
+    g, dg = (lam[..., 0] - lam[..., 1]).T, (dlam[..., 0] - dlam[..., 1]).T
+    return (g[:, 0], dg[:, 0]) if alpha.ndim == 1 else (g, dg)
 
 
 def gap_and_slope(
@@ -358,144 +437,4 @@ def gap_and_slope(
     n_visible: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """g = Λ_s − Λ_0 and dg/dα at one α per frame (B,), ``feats`` (B, 20, n) = [now; rest]."""
-    w = np.exp(-alpha[:, None] * u)
-    MM = np.matmul(feats, np.stack([w, -u * w], axis=2))  # (B, 20, 2): moments, α-derivative
-    ls, ds = _lambda_and_derivative(MM[:, :10, 0], MM[:, :10, 1], n_visible)
-    l0, d0 = _lambda_and_derivative(MM[:, 10:, 0], MM[:, 10:, 1], n_visible)
-    return ls - l0, ds - d0
-
-
-def _illinois(fun, a, b, fa, fb, steps):  # type: ignore[no-untyped-def]
-    """Vectorised Illinois (modified regula falsi) on brackets [a, b] with sign(fa) ≠ sign(fb)."""
-    for _ in range(steps):
-        den = fb - fa
-        c = np.where(den != 0, b - fb * (b - a) / np.where(den != 0, den, 1.0), b)
-        c = np.clip(c, np.minimum(a, b), np.maximum(a, b))
-        fc = fun(c)
-        cross = np.signbit(fc) != np.signbit(fb)
-        a, fa = np.where(cross, b, a), np.where(cross, fb, 0.5 * fa)
-        b, fb = c, fc
-    return b, fb
-
-
-def minimise_alpha(
-    u: NDArray[np.float64],
-    feats: NDArray[np.float64],
-    nv: NDArray[np.float64],
-    scale: NDArray[np.float64],
-    alpha_max: float,
-    grid_points: int,
-    noise: float = 0.0,
-    tie_break: str = "smallest_alpha",
-) -> tuple[NDArray[np.float64], ...]:
-    """The chosen global minimiser α (T,) of F and |Λ_s − Λ_0| there, frames given as rows.
-
-    ``feats`` (T, 20, n) stacks the moment features now and at rest; ``scale``
-    (T,) is Λ_0 at the rest weights, the unit of the absolute tie tolerance;
-    ``noise`` is the marker noise σ in trial units and ``tie_break`` one of
-    :data:`TIE_BREAKS` (see the module docstring).
-
-    Returns
-    -------
-    alpha, gap : ndarray (T,)
-        The chosen α and |g| there.
-    gap_min : ndarray (T,)
-        The smallest |g| found (the global minimum of √F over the family).
-    tau : ndarray (T,)
-        The noise standard deviation of g at the α of ``gap_min`` (0 if ``noise`` is 0).
-    """
-    T = u.shape[0]
-    grid = np.linspace(0.0, alpha_max, grid_points)
-    by_conditioning = tie_break == "conditioning"
-    lam, cond_grid = lambda_at(
-        np.broadcast_to(grid, (T, grid_points)), u, feats, nv, conditioning=by_conditioning
-    )
-    g = lam[:, 0] - lam[:, 1]
-    cand_a = [np.broadcast_to(grid, (T, grid_points))]
-    cand_g = [np.abs(g)]
-    rows = np.arange(T)
-
-    # --- the first sign change of g: Illinois to a root (F = 0) --------------
-    change = (np.signbit(g[:, :-1]) != np.signbit(g[:, 1:])) & (g[:, :-1] != 0) & (g[:, 1:] != 0)
-    has_root = change.any(axis=1)
-    r = np.flatnonzero(has_root)
-    if len(r):
-        k = np.argmax(change[r], axis=1)
-        sub = (u[r], feats[r], nv[r])
-
-        def g_of(a: NDArray[np.float64]) -> NDArray[np.float64]:
-            return np.asarray(gap_at(a[:, None], *sub)[:, 0])
-
-        b, gb = _illinois(g_of, grid[k], grid[k + 1], g[r, k], g[r, k + 1], ROOT_STEPS)
-        a_root = np.full(T, np.inf)
-        g_root = np.full(T, np.inf)
-        a_root[r], g_root[r] = b, np.abs(gb)
-        cand_a.append(a_root[:, None])
-        cand_g.append(g_root[:, None])
-
-    # --- no sign change: refine the lowest grid minima of |g| (dg/dα = 0) ----
-    a = np.abs(g)
-    pad = np.pad(a, ((0, 0), (1, 1)), constant_values=np.inf)
-    local = (a <= pad[:, :-2]) & (a <= pad[:, 2:]) & ~has_root[:, None]
-    if local.any():
-        score = np.where(local, a, np.inf)
-        n_keep = min(MAX_LOCAL_MINIMA, grid_points)
-        # the columns of the (at most) n_keep lowest local minima: rows with no more
-        # minima than that (nearly all) take them all, the others partition
-        many = local.sum(axis=1) > n_keep
-        fr, col = np.nonzero(local & ~many[:, None])  # row-major: each row's minima in order
-        starts = np.searchsorted(fr, np.arange(T))
-        rank = np.arange(len(fr)) - starts[fr]  # 0, 1, … within each row
-        best = np.zeros((T, n_keep), dtype=np.intp)
-        best[fr, rank] = col
-        if many.any():
-            best[many] = np.argpartition(score[many], n_keep - 1, axis=1)[:, :n_keep]
-        keep = np.zeros((T, n_keep), dtype=bool)
-        keep[fr, rank] = True
-        keep &= np.isfinite(np.take_along_axis(score, best, axis=1))
-        keep[many] = np.isfinite(np.take_along_axis(score[many], best[many], axis=1))
-        fr, slot = np.nonzero(keep)
-        k = best[fr, slot]
-        lo, hi = grid[np.maximum(k - 1, 0)], grid[np.minimum(k + 1, grid_points - 1)]
-        sub = (u[fr], feats[fr], nv[fr])
-        _, slo = gap_and_slope(lo, *sub)
-        _, shi = gap_and_slope(hi, *sub)
-        ok = np.signbit(slo) != np.signbit(shi)
-        fr, slot, lo, hi, slo, shi = fr[ok], slot[ok], lo[ok], hi[ok], slo[ok], shi[ok]
-        sub = (u[fr], feats[fr], nv[fr])
-
-        def slope_of(a: NDArray[np.float64]) -> NDArray[np.float64]:
-            return gap_and_slope(a, *sub)[1]
-
-        b, _ = _illinois(slope_of, lo, hi, slo, shi, ROOT_STEPS)
-        gb = np.abs(gap_at(b[:, None], *sub)[:, 0])
-        a_in = np.full((T, n_keep), np.inf)
-        g_in = np.full((T, n_keep), np.inf)
-        a_in[fr, slot], g_in[fr, slot] = b, gb
-        cand_a.append(a_in)
-        cand_g.append(g_in)
-
-    A = np.concatenate(cand_a, axis=1)
-    G = np.concatenate(cand_g, axis=1)
-    best = np.argmin(G, axis=1)
-    g_min = G[rows, best]
-    tol = g_min * (1 + TIE_RTOL) + TIE_ATOL * scale
-    tau = np.zeros(T)
-    if noise > 0:
-        tau = noise_sd(A[rows, best], u, feats, nv, noise)
-        tol = tol + NOISE_KAPPA * tau
-    ok = G <= tol[:, None]
-    choice = np.argmin(np.where(ok, A, np.inf), axis=1)  # the smallest tied α
-    if cond_grid is not None:
-        # The best-conditioned among the tied grid points (their eigen-gaps came with
-        # Λ) and the global minimiser (the other refined minima lie within a grid
-        # cell of a grid point). Computed on every row: nearly all have ties.
-        a_best = A[rows, best]
-        cond = np.where(ok[:, :grid_points], cond_grid, -np.inf)
-        cond = np.concatenate([conditioning_at(a_best[:, None], u, feats, nv), cond], axis=1)
-        alphas = np.concatenate([a_best[:, None], A[:, :grid_points]], axis=1)
-        # equal conditioning (a rigid noise-free cluster): the smallest such α
-        top = cond >= cond.max(axis=1, keepdims=True)
-        pick = np.argmin(np.where(top, alphas, np.inf), axis=1)
-        choice = np.where(pick == 0, best, pick - 1)
-    return A[rows, choice], G[rows, choice], g_min, tau
+    return gap_and_slope_of(Rows(u, feats, n_visible), alpha)

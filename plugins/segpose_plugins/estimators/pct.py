@@ -20,20 +20,27 @@ from segpose.data import unit_scale
 from segpose.errors import DataError, ParameterError
 from segpose.geometry import COLLINEAR_TOL
 
-from ._pct_axes import SIGNED_PERMUTATIONS, relative_eigengap, right_handed, track_axes
+from ._pct_axes import (
+    SIGNED_PERMUTATIONS,
+    eigh3,
+    relative_eigengap,
+    right_handed,
+    track_axes,
+)
+from ._pct_features import FeatureBuffer, moment_features, stacked_features
 from ._pct_objective import (
     TIE_BREAKS,
+    Rows,
     covariance_from_moments,
     displacement_scores,
     lambda_from_moments,
-    minimise_alpha,
-    moment_features,
-    rest_moment_features,
 )
+from ._pct_search import minimise_alpha
 from ._reference import cluster_pose, reference_configuration, validate_reference_of, visibility
 
 TRACKING = ("previous", "rigid_fit")
-#: Frames solved together (bounds the memory of the (frames, 20, n) moment features).
+#: Frames solved together (bounds the memory of the (20, frames, n) moment features and
+#: of the (frames, grid_points) arrays of the α search).
 BLOCK = 4096
 
 
@@ -68,6 +75,24 @@ def _visibility_patterns(vis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return vis[first], which.reshape(-1)
     patterns, which = np.unique(vis, axis=0, return_inverse=True)
     return patterns, which.reshape(-1)
+
+
+def _rest_axes_at_rest_weights(
+    patterns: np.ndarray, nv_pat: np.ndarray, rest: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eigen-decomposition of the rest inertia tensor at α = 0, per visibility pattern (P, n).
+
+    The moments are those :meth:`PCTEstimator._solve_block` computes for a frame
+    with this pattern at α = 0 (weights = the pattern), with the same (20, n)
+    product per row (the rest rows 10–19; BLAS's rounding depends on a row's
+    place), so a frame that chooses α = 0 gets the same axes as if decomposed alone.
+    """
+    w = patterns.astype(float)
+    F = np.zeros((len(w), 20, len(rest.T)))
+    F[:, 10:] = rest[None] * patterns[:, None, :]
+    M = np.matmul(F, w[:, :, None])[:, 10:, 0]
+    M[nv_pat == 0] = 1.0  # unused, keeps the arithmetic finite
+    return eigh3(inertia_from_moments(M, nv_pat))
 
 
 def _collinear_from_inertia(ev: np.ndarray, n_visible: np.ndarray) -> np.ndarray:
@@ -146,8 +171,10 @@ class PCTEstimator(PoseEstimator):
     α), ``lambda0`` (Λ_0 at the chosen α),
     ``residual_mm`` (RMS distance of the posed rest
     configuration from the markers), ``n_markers``, ``handedness_fixed``,
-    ``axes_flipped``, ``axes_reordered``; counts ``n_handedness_fixes``,
-    ``n_sign_fixes``, ``n_reorders``, ``n_undefined``.
+    ``axes_flipped`` (both relative to the raw eigenvectors of
+    :func:`~segpose_plugins.estimators._pct_axes.eigh3`), ``axes_reordered``;
+    counts ``n_handedness_fixes``, ``n_sign_fixes``, ``n_reorders``,
+    ``n_undefined``.
     """
 
     name = "pct"
@@ -212,31 +239,34 @@ class PCTEstimator(PoseEstimator):
         nv: np.ndarray,
         scale: np.ndarray,
         noise: float,
+        buffer: FeatureBuffer,
     ) -> tuple[np.ndarray, ...]:
-        """Weights, α, F and the eigen-decompositions now and at rest for frames that can be posed."""
+        """Weights, α, F and the inertia tensors now and at rest, for frames that can be posed.
+
+        ``buffer`` holds the moment features (the same weights now and at rest, see
+        :mod:`._pct_objective`). The rest tensors are those of the frames with α ≠ 0
+        only (at α = 0 the rest weights' tensor of the visible subset is known).
+        """
         u, R_fit = displacement_scores(p, x, vis)
-        # moment features now and at rest (same weights for both, see _pct_objective)
-        feats = np.empty((x.shape[0], 20, x.shape[1]))
-        moment_features(x, vis, out=feats[:, :10])
-        rest_moment_features(p, vis, out=feats[:, 10:])
+        feats = stacked_features(x, vis, buffer.rest, buffer)
         alpha, gap, gap_min, tau = minimise_alpha(
-            u,
-            feats,
-            nv,
+            Rows(u, feats, nv),
             scale,
             float(self.alpha_max),
             int(self.grid_points),
             noise,
             self.tie_break,
         )
-        # Cluster frames now and at rest with the chosen weights, eqs. 1–2.
-        w = np.exp(-alpha[:, None] * u) * vis
+        # The inertia tensors now and at rest with the chosen weights (eqs. 1–2).
+        w = np.exp(-alpha[:, None] * u)
+        if not vis.all():
+            w *= vis
         M = np.matmul(feats, w[:, :, None])[:, :, 0]
         lam0 = lambda_from_moments(M[:, 10:], nv)
-        ev, A = np.linalg.eigh(inertia_from_moments(M[:, :10], nv))
-        ev0, B = np.linalg.eigh(inertia_from_moments(M[:, 10:], nv))
-        cond = np.minimum(relative_eigengap(ev), relative_eigengap(ev0))
-        return u, R_fit, alpha, gap, gap_min, tau, cond, lam0, w, ev, A, B
+        I_now = inertia_from_moments(M[:, :10], nv)
+        moved = alpha != 0
+        I_rest = inertia_from_moments(M[moved, 10:], nv[moved])
+        return u, R_fit, alpha, gap, gap_min, tau, lam0, w, I_now, I_rest
 
     def estimate(self, markers: MarkerTrajectories) -> PoseSeries:
         """Estimate the cluster's motion since rest in every frame.
@@ -280,10 +310,12 @@ class PCTEstimator(PoseEstimator):
         # rest subset, and Λ_0(α = 0), the scale of the tie tolerance.
         patterns, which = _visibility_patterns(vis)
         nv_pat = patterns.sum(axis=1).astype(float)
-        M_pat = patterns.astype(float) @ moment_features(p[None], np.ones((1, len(p)), bool))[0].T
+        rest = np.ascontiguousarray(moment_features(p[None], np.ones((1, len(p)), bool))[0])
+        M_pat = patterns.astype(float) @ rest.T
         M_pat[nv_pat == 0] = 1.0  # unused, keeps the arithmetic finite
         ev0 = np.linalg.eigvalsh(inertia_from_moments(M_pat, nv_pat))
         lam0_pat = lambda_from_moments(M_pat, nv_pat)
+        rest_axes = _rest_axes_at_rest_weights(patterns, nv_pat, rest)
         # inertia eigenvalues e_k = m (tr C − c_k): covariance eigenvalues in reverse order
         planar_pat = (nv_pat >= 3) & ~_collinear_from_inertia(ev0, nv_pat)
         pos = np.flatnonzero(planar_pat[which])  # frames with ≥ 3 visible non-collinear markers
@@ -294,12 +326,24 @@ class PCTEstimator(PoseEstimator):
         # Per block of frames (bounded memory): weights, global minimum, axes now and at rest.
         noise = float(self.noise_mm) * unit_scale("mm", markers.units)
         parts: list[tuple[np.ndarray, ...]] = []
+        buffer = FeatureBuffer(min(BLOCK, len(pos)), rest)
         for start in range(0, len(pos), BLOCK):
             fr = pos[start : start + BLOCK]
-            parts.append(self._solve_block(p, x[fr], vis[fr], nv[fr], lam0_pat[which[fr]], noise))
-        u, R_fit, alpha, gap, gap_min, tau, cond, lam0, w, ev, A, B = (
+            parts.append(
+                self._solve_block(p, x[fr], vis[fr], nv[fr], lam0_pat[which[fr]], noise, buffer)
+            )
+        u, R_fit, alpha, gap, gap_min, tau, lam0, w, I_now, I_rest = (
             np.concatenate(v) for v in zip(*parts)
         )
+        # Cluster frames now and at rest, eqs. 1–2 (all frames at once: see eigh3). At
+        # α = 0 (often the choice) the rest tensor is that of the frame's visible subset
+        # at the rest weights, decomposed once per subset.
+        moved = np.flatnonzero(alpha != 0)  # I_rest holds these frames' tensors, in order
+        ev_all, E_all = eigh3(np.concatenate([I_now, I_rest]))
+        ev, A = ev_all[: len(pos)], E_all[: len(pos)]
+        ev0, B = rest_axes[0][which[pos]], rest_axes[1][which[pos]]
+        ev0[moved], B[moved] = ev_all[len(pos) :], E_all[len(pos) :]
+        cond = np.minimum(relative_eigengap(ev), relative_eigengap(ev0))
         # Collinear *measured* markers (possible with a static reference) get no pose.
         keep = ~_collinear_from_inertia(ev, nv_p)
         if not keep.all():
