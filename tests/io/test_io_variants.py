@@ -333,6 +333,7 @@ def test_c3d_model_outputs_are_kept_out_of_clusters(tmp_path):
     assert tr.markers.names == tuple(names)  # still points of the file
     assert tr.clusters["left"] == ("LASI", "LKNE")  # but no pattern picks them
     assert tr.metadata["model_outputs"] == {"angles": ["LKneeAngles"], "moments": ["LHipMoment"]}
+    assert _read(p).clusters["all"] == ("LASI", "LKNE")  # nor the default cluster
     err = _raises(p, "not a marker", clusters={"knee": ["LKNE", "LKneeAngles"]})
     assert err.marker == "LKneeAngles" and "POINT:ANGLES" in str(err)
     assert (
@@ -349,6 +350,10 @@ def test_real_model_outputs_are_listed(real_data):
     assert counts == {"angles": 12, "forces": 10, "moments": 8, "powers": 6}  # POINT:ANGLES …
     assert "RKneeAngles" in tr.markers.names and "RKneeAngles" not in tr.clusters["r"]
     assert "RF01" in tr.clusters["r"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        everything = segpose.read_trial(real_data / "btk/FunctionalWalk.c3d")
+    assert len(everything.markers.names) == 146 and len(everything.clusters["all"]) == 110
 
 
 # ----------------------------------------------------------- C3D analogs ----

@@ -73,7 +73,8 @@ def test_file_reads_with_stated_units_rate_size_and_gaps(real_data, rel):
     assert m.units == units
     assert m.rate == pytest.approx(rate, abs=5e-4)
     assert (m.n_frames, m.n_markers) == (frames, n)
-    assert tr.clusters == {"all": m.names}
+    outputs = {x for names in tr.metadata.get("model_outputs", {}).values() for x in names}
+    assert tr.clusters == {"all": tuple(x for x in m.names if x not in outputs)}
     assert tr.name == (real_data / rel).stem
     assert len(set(m.names)) == n and all(m.names)
     missing = (~m.visible).sum(axis=0)

@@ -119,7 +119,8 @@ def read_trial(
         file's single subject/trial, with its segments as clusters and truth poses).
     clusters : mapping, optional
         Cluster name → marker names or glob patterns (``{"thigh": ["RF0*"]}``).
-        Default: one cluster ``"all"`` with every marker (STA: one per segment).
+        Default: one cluster ``"all"`` with every marker, model outputs of a C3D
+        file left out (STA: one per segment).
     truth : str or Path, optional
         A truth CSV (angle and/or pose columns, see :mod:`segpose.io.truth`) or a
         C3D file whose analog ``truth_channel`` is the angle.

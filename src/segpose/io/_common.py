@@ -82,7 +82,8 @@ def resolve_clusters(
     ----------
     clusters : mapping or None
         Cluster name → marker names and/or ``fnmatch`` patterns (``"RF0*"``).
-        A single string is one pattern. None: one cluster ``"all"``.
+        A single string is one pattern. None: one cluster ``"all"`` of every
+        marker (every name but those in ``not_markers``).
     names : sequence of str
         The trial's marker names (the order of a pattern's matches).
     source : str
@@ -104,7 +105,8 @@ def resolve_clusters(
     """
     other = dict(not_markers or {})
     if clusters is None:
-        return {"all": tuple(names)}
+        # Model outputs (angles, forces… stored as points) are no markers to pose.
+        return {"all": tuple(n for n in names if n not in other)}
     if not isinstance(clusters, Mapping):
         raise DataError(
             f"clusters must map a cluster name to marker names or patterns, got {clusters!r}",
