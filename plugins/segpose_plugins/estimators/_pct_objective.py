@@ -53,7 +53,7 @@ cluster F is flat to within noise over much of ``[0, alpha_max]``, and its
 exact minimiser jumps from frame to frame at random. Among the tied α:
 
 * ``tie_break="conditioning"``: the α whose inertia tensors (now and at rest)
-  have the largest smallest relative eigen-gap (:func:`conditioning_at`): the
+  have the largest smallest relative eigen-gap (:func:`conditioning_of`): the
   eigenvector frames of eqs. 1–2 are then the least sensitive to the noise;
 * ``tie_break="smallest_alpha"``: the smallest α, closest to the rest weights.
 
@@ -289,20 +289,6 @@ def conditioning_of(rows: Rows, alpha: NDArray[np.float64]) -> NDArray[np.float6
     cond = grid_gap(rows, alpha, conditioning=True)[1]
     assert cond is not None
     return cond
-
-
-def conditioning_at(
-    alpha: NDArray[np.float64],
-    u: NDArray[np.float64],
-    feats: NDArray[np.float64],
-    n_visible: NDArray[np.float64],
-) -> NDArray[np.float64]:
-    """Smallest relative eigen-gap of the inertia tensors now and at rest (B, K).
-
-    ``alpha`` (B, K), ``feats`` (B, 20, n) = [now; rest]: the smaller of the two
-    tensors' gaps, as the rotation ``R(t) R(0)ᵀ`` needs both eigenvector frames.
-    """
-    return conditioning_of(Rows(u, feats, n_visible), alpha)
 
 
 def _moments(rows: Rows, W: _F) -> _F:
