@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import fnmatch
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -147,6 +147,119 @@ def resolve_clusters(
     return out
 
 
+def fit_row(cells: list[str], width: int, lineno: int, source: str, expected: str) -> list[str]:
+    """Return a data row's stripped ``cells`` cut to ``width``, or raise for a ragged row.
+
+    Empty cells beyond ``width`` (a trailing delimiter, BTK's trailing space) are
+    dropped; any other count is an error.
+
+    Parameters
+    ----------
+    cells : list of str
+        The row's cells, already stripped.
+    width : int
+        The number of cells the header defines.
+    lineno : int
+        The row's file line, for the message.
+    source : str
+        File name for error messages.
+    expected : str
+        What the message says was expected (e.g. ``"the header has 11"``).
+
+    Returns
+    -------
+    list of str
+        Exactly ``width`` cells.
+
+    Raises
+    ------
+    DataError
+        If the row has another number of cells.
+    """
+    if len(cells) > width and not any(cells[width:]):
+        cells = cells[:width]
+    if len(cells) != width:
+        raise DataError(
+            f"ragged row at line {lineno}: {len(cells)} cells, {expected}", source=source
+        )
+    return cells
+
+
+def parses_as_float(cell: str) -> bool:
+    """Tell whether numpy reads ``cell`` as a float (a blank cell reads as NaN).
+
+    Parameters
+    ----------
+    cell : str
+        One cell as written.
+
+    Returns
+    -------
+    bool
+        True if ``numpy`` converts it to float64.
+    """
+    try:
+        np.array([cell or "nan"]).astype(np.float64)
+    except ValueError:
+        return False
+    return True
+
+
+def first_non_numeric(rows: Iterable[Iterable[str]]) -> tuple[int, int]:
+    """Locate the first cell, row by row, that numpy cannot read as a float.
+
+    Parameters
+    ----------
+    rows : iterable of iterables of str
+        Table cells, e.g. a 2-D array of str (blank or ``"nan"`` for missing values), whose conversion to
+        float64 has just failed.
+
+    Returns
+    -------
+    tuple of (int, int)
+        Its row and column indices.
+    """
+    return next(
+        (k, j) for k, row in enumerate(rows) for j, c in enumerate(row) if not parses_as_float(c)
+    )
+
+
+def check_increasing(
+    times: NDArray[np.float64], *, source: str, lines: Sequence[int], strict: bool = True
+) -> None:
+    """Require a time column without blank cells that increases from row to row.
+
+    Parameters
+    ----------
+    times : ndarray, shape (N,)
+        The times in seconds, NaN for blank cells.
+    source : str
+        File name for error messages.
+    lines : sequence of int
+        The file line of each value.
+    strict : bool, default True
+        Whether two equal consecutive times are an error too (False for a column
+        printed too coarsely to tell single frames apart).
+
+    Raises
+    ------
+    DataError
+        Naming the line of the first blank time, or of the first time that does
+        not increase.
+    """
+    blank = np.isnan(times)
+    if blank.any():
+        raise DataError(f"blank time at line {lines[int(np.argmax(blank))]}", source=source)
+    steps = np.diff(times)
+    bad = steps <= 0 if strict else steps < 0
+    if bad.any():
+        i = int(np.argmax(bad)) + 1
+        raise DataError(
+            f"time does not increase at line {lines[i]} ({times[i - 1]:g} s, then {times[i]:g} s)",
+            source=source,
+        )
+
+
 def time_resolution(times: NDArray[np.float64]) -> float:
     """The coarsest power of ten of which every value is a multiple.
 
@@ -252,9 +365,6 @@ def check_clock(
         if rate is None:
             raise DataError("no rate: the time column is blank; pass rate=...", source=source)
         return 0.0, rate
-    if blank.any():
-        i = int(np.argmax(blank))
-        raise DataError(f"blank time at line {lines[i]}", source=source)
     if times.size == 1:
         if rate is None:
             raise DataError("no rate: a single row and no declared rate", source=source)
@@ -262,9 +372,9 @@ def check_clock(
     steps = np.diff(times)
     span_step = float(times[-1] - times[0]) / (times.size - 1)
     coarse = printed is not None and span_step > 0 and printed > 0.5 * span_step
-    bad = steps < 0 if coarse else steps <= 0
-    if bad.any() or not span_step > 0:
-        i = int(np.argmax(bad)) + 1 if bad.any() else times.size - 1
+    check_increasing(times, source=source, lines=lines, strict=not coarse)
+    if not span_step > 0:  # a coarse column that never advances
+        i = times.size - 1
         raise DataError(
             f"time does not increase at line {lines[i]} ({times[i - 1]:g} s, then {times[i]:g} s)",
             source=source,

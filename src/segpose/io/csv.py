@@ -49,6 +49,8 @@ from ._common import (
     check_clock,
     check_frame_numbers,
     existing_file,
+    first_non_numeric,
+    fit_row,
     normalise_units,
     printed_resolution,
 )
@@ -136,14 +138,7 @@ def _read_table(path: str | Path) -> _Table:
             units.append(None)
     cleaned: list[tuple[int, list[str]]] = []
     for lineno, row in rows:
-        cells = [c.strip() for c in row]
-        if len(cells) > width and not any(cells[width:]):
-            cells = cells[:width]
-        if len(cells) != width:
-            raise DataError(
-                f"ragged row at line {lineno}: {len(cells)} cells, the header has {width}",
-                source=src,
-            )
+        cells = fit_row([c.strip() for c in row], width, lineno, src, f"the header has {width}")
         cleaned.append((lineno, cells))
     # A units row right below the header: every filled cell a unit name.
     if cleaned:
@@ -168,9 +163,7 @@ def _read_table(path: str | Path) -> _Table:
     try:
         data = table.astype(np.float64)
     except ValueError:
-        k, j = next(
-            (k, j) for k, r in enumerate(table) for j, c in enumerate(r) if not _is_number(c)
-        )
+        k, j = first_non_numeric(table)
         bad = str(table[k, j])
         hint = (
             " (a decimal comma? write numbers with a decimal point)"
@@ -316,13 +309,7 @@ def _read_nexus(
         cells = [c.strip() for c in next(_csv.reader([line]))] if line.strip() else []
         if not any(cells):
             break  # a blank line ends the section
-        if len(cells) > width and not any(cells[width:]):
-            cells = cells[:width]
-        if len(cells) != width:
-            raise DataError(
-                f"ragged row at line {k}: {len(cells)} cells, the header has {width}", source=src
-            )
-        rows.append(cells)
+        rows.append(fit_row(cells, width, k, src, f"the header has {width}"))
         linenos.append(k)
     if not rows:
         raise DataError("Vicon Nexus CSV: no data rows in the Trajectories section", source=src)
@@ -331,9 +318,7 @@ def _read_nexus(
     try:
         data = table.astype(np.float64)
     except ValueError:
-        k, j = next(
-            (k, j) for k, r in enumerate(table) for j, c in enumerate(r) if not _is_number(c)
-        )
+        k, j = first_non_numeric(table)
         raise DataError(
             f"non-numeric cell at line {linenos[k]}, column {j + 1}: {str(table[k, j])!r}",
             source=src,

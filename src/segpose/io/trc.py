@@ -37,7 +37,10 @@ from ._common import (
     check_clock,
     check_frame_numbers,
     existing_file,
+    first_non_numeric,
+    fit_row,
     normalise_units,
+    parses_as_float,
     printed_resolution,
 )
 
@@ -48,18 +51,9 @@ def _cells(line: str, tabs: bool = True) -> list[str]:
     return line.rstrip("\r\n").split("\t") if tabs else line.split()
 
 
-def _float(cell: str) -> bool:
-    """Whether numpy reads ``cell`` as a float (a blank cell is NaN)."""
-    try:
-        np.array([cell or "nan"]).astype(np.float64)
-    except ValueError:
-        return False
-    return True
-
-
 def _is_data_row(cells: list[str]) -> bool:
     filled = [c.strip() for c in cells if c.strip()]
-    return len(filled) >= 2 and all(_float(c) for c in filled)
+    return len(filled) >= 2 and all(parses_as_float(c) for c in filled)
 
 
 def _header_int(header: dict[str, str], key: str, src: str, default: int | None = None) -> int:
@@ -186,15 +180,8 @@ def read_trc(
         if not line.strip():
             continue
         cells = [c.strip() for c in _cells(line, tabs)]
-        if len(cells) > width and not any(cells[width:]):
-            cells = cells[:width]
-        if len(cells) != width:
-            raise DataError(
-                f"ragged row at line {lineno}: {len(cells)} cells, expected {width} "
-                f"(frame, time and 3 × {n_markers} coordinates)",
-                source=src,
-            )
-        rows.append(cells)
+        expected = f"expected {width} (frame, time and 3 × {n_markers} coordinates)"
+        rows.append(fit_row(cells, width, lineno, src, expected))
         linenos.append(lineno)
     if not rows:
         raise DataError("no data rows", source=src)
@@ -208,9 +195,7 @@ def read_trc(
     try:
         data = table.astype(str).astype(np.float64)
     except ValueError:
-        k, j = next(
-            (k, j) for k, row in enumerate(rows) for j, c in enumerate(row) if not _float(c)
-        )
+        k, j = first_non_numeric(rows)
         what = ("the frame number", "the time")[j] if j < 2 else "a coordinate"
         raise DataError(
             f"non-numeric cell at line {linenos[k]}, column {j + 1} ({what}): {rows[k][j]!r}",

@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..data import MarkerTrajectories, PoseSeries, Truth, unit_scale
 from ..errors import DataError
-from ._common import as_axis, normalise_units
+from ._common import as_axis, check_increasing, normalise_units
 from .csv import _TIME, _read_table, time_column
 
 _ROT = [f"r{i}{j}" for i in range(1, 4) for j in range(1, 4)]
@@ -109,16 +109,7 @@ def read_truth_csv(
         raise DataError(f"a truth CSV needs a time column ({'/'.join(_TIME)})", source=src)
     tcol = found[0]
     t = data[:, tcol] * found[1]
-    if np.isnan(t).any():
-        raise DataError(
-            f"blank time at line {table.lines[int(np.argmax(np.isnan(t)))]}", source=src
-        )
-    if (np.diff(t) <= 0).any():
-        i = int(np.argmax(np.diff(t) <= 0)) + 1
-        raise DataError(
-            f"time does not increase at line {table.lines[i]} ({t[i - 1]:g} s, then {t[i]:g} s)",
-            source=src,
-        )
+    check_increasing(t, source=src, lines=table.lines)  # need not be uniform: resampled
     tol = 0.25 / markers.rate
     angles: dict[str, NDArray] = {}
     for j, h in enumerate(header):
