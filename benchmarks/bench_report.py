@@ -17,16 +17,10 @@ import json
 import os
 from pathlib import Path
 
-import pytest
-
 from segpose.plan import load_experiment
 from segpose.runner import run_experiment
 
 
-# The target is not met yet (issue 20 item 5 is open: 1.6–1.8 measured at low load, the
-# 24-panel overview figure's shared axes and its PDF fonts dominate). Strict: the day the
-# ratio holds this xpass fails, and the marker must go.
-@pytest.mark.xfail(strict=True, reason="issue 20 item 5: the report still takes 1.6-1.8x the cells")
 def test_report_takes_at_most_the_cells_time(benchmark, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     name = os.environ.get("SEGPOSE_BENCH_REPORT", "senesh2009")
     root = Path(__file__).resolve().parents[1] / "experiments"

@@ -248,24 +248,95 @@ def test_by_method_is_faceted_by_cluster(drawn: list[plt.Figure], tmp_path: Path
                 "unit": f"t{t}/{c}",
             }
             for j, c in enumerate(("static", "appendage", "all"))
-            for m in ("a/x", "b/x")
+            for m in ("a/x", "b/x", "c/x")
             for t in range(4)
+            if not (c == "all" and m == "b/x")  # a method missing from one cluster
         ]
     )
-    F.measure_by_method(cells, "rms_deg", F.method_styles(["a/x", "b/x"]), tmp_path / "b.png")
+    styles = F.method_styles(["a/x", "b/x", "c/x"])
+    F.measure_by_method(cells, "rms_deg", styles, tmp_path / "b.png")
     (fig,) = drawn
     axes = [ax for ax in fig.axes if ax.get_visible()]
     assert [ax.get_title() for ax in axes] == ["cluster static", "cluster appendage", "cluster all"]
-    for ax, c in zip(axes, ("static", "appendage", "all")):
-        assert [t.get_text() for t in ax.get_xticklabels()] == ["A", "B"]
-        assert ax.get_ylabel() == "angle RMS error (°)"
-        top = cells.loc[cells.cluster == c, "rms_deg"].max()
-        assert ax.get_ylim()[1] >= top and ax.get_ylim()[1] < 2 * top + 0.5
+    for n, (ax, c) in enumerate(zip(axes, ("static", "appendage", "all"))):
+        # methods are rows, at the same height in every facet, labelled in the first only
+        assert list(ax.get_yticks()) == [0, 1, 2]
+        shown = [t.get_text() for t in ax.get_yticklabels() if t.get_visible()]
+        assert shown == (["A", "B", "C"] if n == 0 else [])
+        assert ax.get_xlabel() == "angle RMS error (°)"
+        g = cells[cells.cluster == c]
+        for row, m in enumerate(("a/x", "b/x", "c/x")):
+            pts = [ln for ln in ax.get_lines() if ln.get_marker() == styles[m].marker]
+            want = np.sort(g.loc[g.method == m, "rms_deg"].to_numpy())
+            got = np.sort(np.concatenate([ln.get_xdata() for ln in pts])) if pts else []
+            assert np.allclose(got, want)
+            assert all(np.all(ln.get_ydata() == row) for ln in pts)
+        top = g["rms_deg"].max()
+        assert ax.get_xlim()[1] >= top and ax.get_xlim()[1] < 2 * top + 0.5
+    assert not fig.legends  # the key is its own figure (methods_key)
 
 
-def test_overview_has_one_facet_per_method(drawn: list[plt.Figure], tmp_path: Path) -> None:
+def test_extreme_bins_keep_each_bins_largest_magnitude_with_its_sign() -> None:
+    rng = np.random.default_rng(4)
+    values = rng.normal(size=(3, 1003))
+    values[1, 500] = -40.0  # a single-frame spike must survive the decimation
+    values[2, :10] = np.nan
+    shown, edges = F.extreme_bins(values, 100)
+    assert shown.shape == (3, 100) and edges[0] == 0 and edges[-1] == 1003
+    for b in range(100):
+        chunk = values[:, edges[b] : edges[b + 1]]
+        for r in range(3):
+            finite = chunk[r][np.isfinite(chunk[r])]
+            if finite.size:
+                assert shown[r, b] == finite[np.argmax(np.abs(finite))]
+            else:
+                assert np.isnan(shown[r, b])
+    assert shown[1].min() == -40.0
+    # fewer frames than bins: every frame is its own bin
+    few, edges = F.extreme_bins(values[:, :7], 100)
+    assert np.array_equal(few, values[:, :7], equal_nan=True) and len(edges) == 8
+
+
+def test_overview_has_one_row_per_method(drawn: list[plt.Figure], tmp_path: Path) -> None:
     series, _ = _series(5)
-    F.overview(series, F.method_styles(list(series)), "u", tmp_path / "o.png")
+    styles = F.method_styles(list(series))
+    F.overview(series, styles, "u", tmp_path / "o.png")
     (fig,) = drawn
-    visible = [ax for ax in fig.axes if ax.get_visible()]
-    assert len(visible) == 5 and visible[0].get_title() == "A: p0/e"
+    heat = next(ax for ax in fig.axes if ax.get_images())
+    (image,) = heat.get_images()
+    shown = np.ma.filled(image.get_array(), np.nan)
+    err = np.stack([s["est_deg"] - s["true_deg"] for s in series.values()])
+    assert shown.shape == (5, min(F.OVERVIEW_BINS, err.shape[1]))
+    assert np.allclose(shown, F.extreme_bins(err, F.OVERVIEW_BINS)[0], equal_nan=True)
+    assert [t.get_text() for t in heat.get_yticklabels()] == ["A", "B", "C", "D", "E"]
+    # the angle error is diverging about 0, clipped at the 99th percentile of |error|
+    lo, hi = image.get_clim()
+    assert lo == -hi and hi == pytest.approx(np.percentile(np.abs(err), 99))
+    rms_ax = next(ax for ax in fig.axes if ax is not heat and ax.get_xlabel() == "RMS (deg)")
+    rms = [ln.get_xdata()[0] for ln in rms_ax.get_lines()]
+    assert np.allclose(rms, np.sqrt((err**2).mean(axis=1)))
+    assert not fig.legends  # the key is its own figure (methods_key)
+
+
+def test_overview_of_pose_errors_is_sequential_from_zero(
+    drawn: list[plt.Figure], tmp_path: Path
+) -> None:
+    series, _ = _series(3)
+    for s in series.values():
+        del s["est_deg"]
+    F.overview(series, F.method_styles(list(series)), "u", tmp_path / "o.png")
+    (image,) = next(ax for ax in drawn[0].axes if ax.get_images()).get_images()
+    assert image.get_clim()[0] == 0.0
+
+
+def test_methods_key_maps_every_code_to_its_full_label(
+    drawn: list[plt.Figure], tmp_path: Path
+) -> None:
+    labels = {f"p{i}/e": f"p{i}[cutoff_hz={i}]/e" for i in range(30)}
+    styles = F.method_styles(list(labels), labels)
+    F.methods_key(styles, tmp_path / "k.png")
+    (fig,) = drawn
+    (legend,) = fig.legends
+    texts = [t.get_text() for t in legend.get_texts()]
+    assert texts == [f"{s.code}: {labels[m]}" for m, s in styles.items()]
+    assert texts[26].startswith("AA: ")

@@ -115,3 +115,18 @@ def demo_output() -> Path:
 def test_both_outputs_have_a_page() -> None:
     for out in (sta_output(), demo_output()):
         assert (out / "report.html").stat().st_size > 1_000_000, out
+
+
+def test_every_figure_asked_for_is_embedded_in_report_md() -> None:
+    """Figures asked for from the tables sections too (the leaderboard's, Bland–Altman's)
+    are drawn with the others and embedded: no placeholder is left in report.md."""
+    for out in (sta_output(), demo_output()):
+        report = (out / "report.md").read_text(encoding="utf-8")
+        assert "\x00" not in report, out
+        pngs = sorted(p.name for p in (out / "figures").glob("*.png"))
+        for name in pngs:
+            assert f"(figures/{name})" in report, name
+            assert f"(figures/{name[:-4]}.pdf)" in report, name
+        if out == sta_output():
+            assert any(n.startswith("leaderboard__") for n in pngs)
+            assert any(n.startswith("bland_altman__") for n in pngs)

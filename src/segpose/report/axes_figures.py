@@ -180,24 +180,26 @@ def axes_figures(out: Path, figs: Path, captions: dict[str, str]) -> list[str]:
     list of str
         The Markdown of the figures (empty without either table).
     """
-    from .figure_sets import embed
+    from .figure_sets import _draw
 
     md: list[str] = []
     if (out / "axes.parquet").exists():
         board = pd.read_parquet(out / "axes.parquet")
         if len(board):
-            captions["axes.png"] = draw_axes(board, figs / "axes.png")
-            md += ["### Per-axis errors", "", embed("axes.png", captions["axes.png"]), ""]
+            md += ["### Per-axis errors", ""]
+            _draw(md, captions, figs, "axes.png", partial(draw_axes, board))
     if not (out / "bland_altman.parquet").exists():
         return md
     from ..store import load_plan
 
     ba = pd.read_parquet(out / "bland_altman.parquet")
     cells = pd.read_parquet(out / "cells.parquet")
-    frames = joint_angle_frames(cells, load_plan(out), CellStore(out))
+    plan, store = load_plan(out), CellStore(out)
     for joint, g in ba[ba["reference"] == "truth"].groupby("joint", sort=False):
-        name = f"bland_altman__{joint}.png"
-        sel = frames[frames["joint"] == joint]
-        captions[name] = draw_bland_altman(sel, g, str(g["method"].iloc[0]), figs / name)
-        md += [f"### Agreement: {joint}", "", embed(name, captions[name]), ""]
+        method = str(g["method"].iloc[0])
+        # the frames of the one method drawn, not of every method (the table has them all)
+        frames = joint_angle_frames(cells[cells["method"] == method], plan, store)
+        md += [f"### Agreement: {joint}", ""]
+        draw = partial(draw_bland_altman, frames[frames["joint"] == joint], g, method)
+        _draw(md, captions, figs, f"bland_altman__{joint}.png", draw)
     return md

@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -17,16 +19,17 @@ import pandas as pd
 from ..store import CellStore, load_plan, write_manifest
 from .axes_figures import axes_figures, axes_section
 from .figure_sets import (
+    _draw,
     comparison_figures,
     drawing_in_parallel,
-    embed,
     figure_comparisons,
     overview_figures,
     slug,
+    start_drawing_processes,
     unit_data,
 )
 from .formatting import to_markdown, write_tables, write_tex_document
-from .html import write_html
+from .html import page_series, write_html
 from .labels import method_labels
 from .readings import conditions_section
 from .signals import signal_figures
@@ -60,12 +63,12 @@ def _joint_figures(
 
     trial = cfg.get("trial") if cfg.get("trial") in set(joints["trial_id"]) else None
     trial = trial or joints["trial_id"].iloc[0]
+    keys = cells.set_index("cell")["key"]
     md: list[str] = []
     for name, g in joints[joints["trial_id"] == trial].groupby("joint", sort=False):
         angles: dict[str, tuple[Any, Any]] = {}
         time_s = None
         for _, r in g.iterrows():
-            keys = cells.set_index("cell")["key"]
             sp = store.series(store.read(keys[r["cell_proximal"]]) or {})
             sd = store.series(store.read(keys[r["cell_distal"]]) or {})
             if sp is None or sd is None:
@@ -79,10 +82,9 @@ def _joint_figures(
         # the methods of the figure comparisons, when the joint has them (else every method)
         chosen = [m for m in dict.fromkeys(m for c in compared for m in c) if m in angles]
         styles = F.method_styles(chosen or list(angles), labels)
-        captions[fname] = F.joint_angles(
-            time_s, angles, str(g["sequence"].iloc[0]), title, figs / fname, styles
-        )
-        md += [embed(fname, captions[fname]), ""]
+        sequence = str(g["sequence"].iloc[0])
+        draw = partial(F.joint_angles, time_s, angles, sequence, title, styles=styles)
+        _draw(md, captions, figs, fname, draw)
     return md
 
 
@@ -104,8 +106,9 @@ def build_report(out: str | Path, progress: Callable[[str, int, int], None] | No
         are rebuilt first if ``cells.parquet`` is missing).
     progress : callable, optional
         Called as ``progress(step, done, total)`` with ``done = 0`` first, then after each
-        step (the tables, the truth-signal figures, each unit's figures, the joint and
-        overview figures, the page) with the step's name and the steps done.
+        step (the truth-signal figures, each unit's figures and the joint figures asked
+        for, the tables, the figures drawn, the page) with the step's name and the steps
+        done.
 
     Returns
     -------
@@ -118,6 +121,7 @@ def build_report(out: str | Path, progress: Callable[[str, int, int], None] | No
         If the directory holds no plan.
     """
     t0 = time.perf_counter()
+    start_drawing_processes()  # matplotlib is imported there while the tables are written
     out = Path(out)
     plan = load_plan(out)
     if not (out / "cells.parquet").exists():
@@ -133,8 +137,44 @@ def build_report(out: str | Path, progress: Callable[[str, int, int], None] | No
     comparisons = figure_comparisons(plan, cells)
     tick = _ticker(progress, len(comparisons) + 5)
     md = _introduction(plan, cells)
+    captions: dict[str, str] = {}
+    # The figures are asked for first and drawn on worker processes while this process
+    # writes the tables and reads the page's series (on a thread: the series need no
+    # figure); the block ends when the last figure is drawn, and every figure's placeholder
+    # in the Markdown (the figures section's and the tables sections') is then replaced.
+    with ThreadPoolExecutor(1) as background, drawing_in_parallel(md, captions, figs):
+        series = background.submit(page_series, out)
+        figure_md = _figures_section(
+            plan, out, cells, apexes, joints, labels, comparisons, captions, tick
+        )
+        md += _tables_sections(plan, out, cells, apexes, cmp, joints, labels, captions)
+        md += figure_md
+        tick("tables")
+    tick("figures drawn")
+    (figs / "captions.json").write_text(json.dumps(captions, indent=1), encoding="utf-8")
+    path = out / "report.md"
+    path.write_text("\n".join(md), encoding="utf-8")
+    write_html(out, series.result())
+    tick("report page")
+    _record_seconds(out, time.perf_counter() - t0)
+    return path
+
+
+def _tables_sections(
+    plan: dict[str, Any],
+    out: Path,
+    cells: pd.DataFrame,
+    apexes: pd.DataFrame,
+    cmp: pd.DataFrame,
+    joints: pd.DataFrame | None,
+    labels: dict[str, str],
+    captions: dict[str, str],
+) -> list[str]:
+    """The report's tables, each with its section (and the figures of the leaderboard and
+    SPM sections), and the LaTeX document of the paper tables."""
+    tables, figs = out / "tables", out / "figures"
     written: list[str] = []
-    md += _methods_section(cells, plan, labels, tables, written)
+    md = _methods_section(cells, plan, labels, tables, written)
     md += _comparisons_section(cmp, plan, labels, tables, written)
     if (plan.get("report") or {}).get("reported"):
         md += _reported_section(plan, cells, cmp, apexes, tables, written)
@@ -142,19 +182,12 @@ def build_report(out: str | Path, progress: Callable[[str, int, int], None] | No
         md += _joints_section(joints, labels, tables, written)
     md += _readings_section(out, tables, written)
     md += conditions_section(out, tables, written)  # the companion conditions run (readings.py)
-    md += _leaderboard_section(out, tables, figs, written)
+    md += _leaderboard_section(out, tables, figs, written, captions)
     md += axes_section(out, tables, written)
     md += spm_section(out, plan, cells, tables, figs, written)  # curves and SPM (report/spm.py)
     md += _failed_section(cells, tables)
     write_tex_document(tables, written)
-    tick("tables")
-    md += _figures_section(plan, out, cells, apexes, joints, labels, comparisons, tick)
-    path = out / "report.md"
-    path.write_text("\n".join(md), encoding="utf-8")
-    write_html(out)
-    tick("report page")
-    _record_seconds(out, time.perf_counter() - t0)
-    return path
+    return md
 
 
 def _record_seconds(out: Path, seconds: float) -> None:
@@ -176,39 +209,38 @@ def _figures_section(
     joints: pd.DataFrame | None,
     labels: dict[str, str],
     comparisons: list[dict[str, Any]],
+    captions: dict[str, str],
     tick: Callable[[str], None],
 ) -> list[str]:
-    """The figures: truth signals, each figure comparison, joints, the all-methods overviews."""
+    """Ask for the figures: truth signals, each figure comparison, joints, the all-methods
+    overviews (inside :func:`drawing_in_parallel`: their Markdown is placeholders)."""
     figs, store = out / "figures", CellStore(out)
-    captions: dict[str, str] = {}
     md = ["## Figures", ""]
     data: dict[str, Any] = {}
+    for comparison in comparisons:
+        if comparison["unit"] not in data:
+            data[comparison["unit"]] = unit_data(comparison["unit"], cells, apexes, store)
     tags: dict[str, int] = {}
-    # every figure is queued, then drawn on 2 processes
-    with drawing_in_parallel(md, captions, figs):
-        md += signal_figures(plan, out, cells, figs, captions)
-        tick("truth-signal figures")
-        for comparison in comparisons:
-            unit = comparison["unit"]
-            if unit not in data:
-                data[unit] = unit_data(unit, cells, apexes, store)
-            tags[unit] = tags.get(unit, 0) + 1
-            tag = slug(unit) + (f"__{tags[unit]}" if tags[unit] > 1 else "")
-            md += comparison_figures(comparison, data[unit], plan, figs, captions, tag)
-            tick(f"figures of {unit}")
-        if joints is not None and len(joints):
-            compared = [c["methods"] for c in comparisons]
-            cfg = plan.get("report") or {}
-            md += _joint_figures(joints, cells, store, figs, captions, cfg, labels, compared)
-        md += axes_figures(out, figs, captions)
-        tick("joint figures")
-        overview = overview_figures(
-            list(data), cells, {u: d[0] for u, d in data.items()}, plan, figs, captions
-        )
-        if overview:
-            md += ["### All methods", "", *overview]
-    tick("overview figures")
-    (figs / "captions.json").write_text(json.dumps(captions, indent=1), encoding="utf-8")
+    # the largest first (the all-methods overviews, shown last): the workers end together
+    overview = overview_figures(
+        list(data), cells, {u: d[0] for u, d in data.items()}, plan, figs, captions
+    )
+    md += signal_figures(plan, out, cells, figs, captions)
+    tick("truth-signal figures")
+    for comparison in comparisons:
+        unit = comparison["unit"]
+        tags[unit] = tags.get(unit, 0) + 1
+        tag = slug(unit) + (f"__{tags[unit]}" if tags[unit] > 1 else "")
+        md += comparison_figures(comparison, data[unit], plan, figs, captions, tag)
+        tick(f"figures of {unit}")
+    if joints is not None and len(joints):
+        compared = [c["methods"] for c in comparisons]
+        cfg = plan.get("report") or {}
+        md += _joint_figures(joints, cells, store, figs, captions, cfg, labels, compared)
+    md += axes_figures(out, figs, captions)
+    tick("joint figures")
+    if overview:
+        md += ["### All methods", "", *overview]
     return md
 
 
@@ -338,7 +370,9 @@ def _readings_section(out: Path, tables: Path, written: list[str]) -> list[str]:
     return ["## Readings of the paper", "", cap, "", to_markdown(summary), ""]
 
 
-def _leaderboard_section(out: Path, tables: Path, figs: Path, written: list[str]) -> list[str]:
+def _leaderboard_section(
+    out: Path, tables: Path, figs: Path, written: list[str], captions: dict[str, str]
+) -> list[str]:
     """The real-bone leaderboard, per segment type, with one figure per segment type."""
     from .leaderboard import REPORT_COLUMNS, draw_leaderboard, leaderboard_caption
 
@@ -356,9 +390,8 @@ def _leaderboard_section(out: Path, tables: Path, figs: Path, written: list[str]
     written.append("leaderboard")
     md = ["## Leaderboard on real bones", "", cap, "", to_markdown(board[cols]), ""]
     for segment, g in board.groupby("segment", sort=True):
-        name = f"leaderboard__{segment}.png"
-        caption = draw_leaderboard(g, str(segment), figs / name)
-        md += [f"![{segment}](figures/{name})", "", f"*{caption}*", ""]
+        draw = partial(draw_leaderboard, g, str(segment))
+        _draw(md, captions, figs, f"leaderboard__{segment}.png", draw)
     return md
 
 

@@ -11,11 +11,15 @@ drawn for each cluster of ``[report] clusters`` (default: every cluster of the t
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.context
+import os
 from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from contextvars import ContextVar
 from functools import partial
+from multiprocessing import forkserver
 from pathlib import Path
 from typing import Any
 
@@ -168,13 +172,94 @@ def unit_data(
     return series, apx, rows
 
 
-#: While :func:`drawing_in_parallel` runs, the figures that :func:`_draw` is asked for
-#: (file name, drawing function); None: each figure is drawn at once.
-_DEFERRED: ContextVar[list[tuple[str, Callable[[Path], str]]] | None] = ContextVar(
-    "_DEFERRED", default=None
-)
-#: Worker processes of :func:`drawing_in_parallel` (the machine's 2 cores).
-DRAW_WORKERS = 2
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))  # the cores this process may run on
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+#: Worker processes of :func:`drawing_in_parallel`: the cores this process may use, at most
+#: 8 (each worker holds matplotlib and a figure's data, about 150 MB).
+DRAW_WORKERS = min(_cores(), 8)
+#: What the drawing processes import once, in the fork server, before any is forked.
+_PRELOAD = ["matplotlib.pyplot", "segpose.report.figures"]
+
+
+class _Drawing:
+    """The figures asked for inside one :func:`drawing_in_parallel` block.
+
+    Each figure is submitted to the worker processes as soon as it is asked for, so the
+    workers draw while this process still reads the next unit's data; without workers it
+    is drawn at once. Either way its Markdown is a placeholder until the block ends.
+    """
+
+    def __init__(self, captions: dict[str, str], figs: Path, workers: int) -> None:
+        self.captions, self.figs = captions, figs
+        self.markdown: dict[str, str] = {}
+        self.futures: dict[str, Future[tuple[str, str, PageCopies]]] = {}
+        self.asked: dict[str, Callable[[Path], str]] = {}
+        self.pool: ProcessPoolExecutor | None = None
+        if workers > 1:
+            start_drawing_processes()
+            self.pool = ProcessPoolExecutor(workers, mp_context=_forkserver())
+        self.here = self.pool is None  # draw in this process
+
+    def submit(self, name: str, fn: Callable[[Path], str]) -> None:
+        self.asked[name] = fn
+        if not self.here and self.pool is not None:
+            try:
+                self.futures[name] = self.pool.submit(_run, fn, self.figs / name)
+                return
+            except BrokenProcessPool:  # a worker died earlier: draw here from now on
+                self.here = True
+        self.markdown[name] = _draw_one(self.captions, self.figs, name, fn)
+
+    def finish(self) -> dict[str, str]:
+        """Wait for every figure; file name → its Markdown (or why it could not be drawn).
+
+        A worker that dies (killed, out of memory) breaks the pool; the figures it leaves
+        undrawn are drawn in this process instead, so none is lost.
+        """
+        try:
+            for name, future in self.futures.items():
+                try:
+                    caption, error, copies = future.result()
+                except BrokenProcessPool:
+                    caption, error, copies = _run(self.asked[name], self.figs / name)
+                receive(copies)
+                if error:
+                    self.markdown[name] = f"(figure {name} could not be drawn: {error})"
+                else:
+                    self.captions[name] = caption
+                    self.markdown[name] = embed(name, caption)
+        finally:
+            if self.pool is not None:
+                self.pool.shutdown(cancel_futures=True)
+        return self.markdown
+
+
+#: The :class:`_Drawing` of the :func:`drawing_in_parallel` block running; None: each
+#: figure is drawn at once.
+_DRAWING: ContextVar[_Drawing | None] = ContextVar("_DRAWING", default=None)
+
+
+def _forkserver() -> multiprocessing.context.BaseContext:
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(_PRELOAD)
+    return ctx
+
+
+def start_drawing_processes() -> None:
+    """Start the fork server of the drawing processes, which imports matplotlib meanwhile.
+
+    A fork server, not plain fork: forking a process that runs threads can deadlock. Its
+    imports (about 2 s) run in the server's own process, so calling this early, before
+    the tables are written, takes them off the report's path; the workers are then forked
+    from it in milliseconds. Calling it again is harmless.
+    """
+    _forkserver()
+    forkserver.ensure_running()
 
 
 def _placeholder(name: str) -> str:
@@ -186,12 +271,12 @@ def _draw(
 ) -> None:
     """Draw one figure into ``figs/name``; a figure that fails is reported, not fatal.
 
-    Inside :func:`drawing_in_parallel` the figure is only queued, its Markdown a
-    placeholder that the drawing replaces.
+    Inside :func:`drawing_in_parallel` the figure goes to the worker processes and its
+    Markdown is a placeholder that the drawing replaces when the block ends.
     """
-    queued = _DEFERRED.get()
-    if queued is not None:
-        queued.append((name, fn))
+    drawing = _DRAWING.get()
+    if drawing is not None:
+        drawing.submit(name, fn)
         md += [_placeholder(name), ""]
         return
     md += [_draw_one(captions, figs, name, fn), ""]
@@ -223,53 +308,36 @@ def _run(fn: Callable[[Path], str], path: Path) -> tuple[str, str, PageCopies]:
 def drawing_in_parallel(
     md: list[str], captions: dict[str, str], figs: Path, workers: int = DRAW_WORKERS
 ) -> Iterator[None]:
-    """Queue the figures drawn inside the block, then draw them on ``workers`` processes.
+    """Draw the figures asked for inside the block on ``workers`` processes, as they are asked.
 
     The figures are independent files drawn from pickled data, so the result is the same as
-    drawing them one after the other (a fork server that has imported matplotlib starts
-    the workers: plain fork from a process with threads can deadlock).
+    drawing them one after the other. The workers share out the figures in the order they
+    are asked for: ask for the largest first, so that the workers end together.
 
     Parameters
     ----------
     md : list of str
-        The report's Markdown lines; each figure's placeholder is replaced by its Markdown.
+        The report's Markdown lines; when the block ends, each figure's placeholder in it
+        is replaced by the figure's Markdown.
     captions : dict of str to str
         File name → caption, completed with the figures drawn.
     figs : Path
         The figures folder.
     workers : int, default DRAW_WORKERS
-        Processes; 1 draws in this process.
+        Processes; 1 draws each figure at once, in this process.
 
     Yields
     ------
     None
-        Inside the block, :func:`_draw` queues instead of drawing.
+        Inside the block, :func:`_draw` submits instead of drawing.
     """
-    queued: list[tuple[str, Callable[[Path], str]]] = []
-    token = _DEFERRED.set(queued)
+    drawing = _Drawing(captions, figs, workers)
+    token = _DRAWING.set(drawing)
     try:
         yield
     finally:
-        _DEFERRED.reset(token)
-    done: dict[str, str] = {}
-    if workers > 1 and len(queued) > 1:
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["matplotlib.pyplot", "segpose.report.figures"])
-        with ProcessPoolExecutor(min(workers, len(queued)), mp_context=ctx) as pool:
-            # the overviews, queued last and the largest, go first: the workers end together
-            futures = {n: pool.submit(_run, fn, figs / n) for n, fn in reversed(queued)}
-            for name, future in futures.items():
-                caption, error, copies = future.result()
-                receive(copies)
-                done[name] = (
-                    f"(figure {name} could not be drawn: {error})"
-                    if error
-                    else embed(name, caption)
-                )
-                if not error:
-                    captions[name] = caption
-    else:
-        done = {n: _draw_one(captions, figs, n, fn) for n, fn in queued}
+        _DRAWING.reset(token)
+        done = drawing.finish()
     for i, line in enumerate(md):
         if line.startswith("\x00figure:"):
             md[i] = done[line[len("\x00figure:") : -1]]
@@ -360,7 +428,11 @@ def overview_figures(
     figs: Path,
     captions: dict[str, str],
 ) -> list[str]:
-    """Draw the all-methods overviews: per unit one facet per method; per measure one facet per cluster.
+    """Draw the all-methods overviews: per unit a row per method; per measure a facet per cluster.
+
+    They share one key (``methods_key.png``, drawn once: the plan's methods, coded in the
+    plan's order), as a page of figures shares its legend, rather than each repeating it:
+    with an experiment's dozens of methods the key is most of each figure's drawing.
 
     Parameters
     ----------
@@ -387,25 +459,23 @@ def overview_figures(
     styles = F.method_styles(
         plan.get("methods") or list(dict.fromkeys(cells["method"])), method_labels(plan)
     )
-    md: list[str] = []
+    drawn: list[tuple[str, Callable[[Path], str]]] = []
     for unit in units:
         series = unit_series.get(unit, {})
         if len(series) > 1:
-            _draw(
-                md,
-                captions,
-                figs,
-                f"overview__{slug(unit)}.png",
-                partial(F.overview, series, styles, unit),
-            )
+            drawn.append((f"overview__{slug(unit)}.png", partial(F.overview, series, styles, unit)))
     if cells["unit"].nunique() > 1 and int((cells["status"] == "ok").sum()):
         for measure in names(figure="by_method"):
             if np.isfinite(cells[measure].astype(float)).any():
-                _draw(
-                    md,
-                    captions,
-                    figs,
-                    f"by_method__{measure}.png",
-                    partial(F.measure_by_method, cells, measure, styles),
+                drawn.append(
+                    (
+                        f"by_method__{measure}.png",
+                        partial(F.measure_by_method, cells, measure, styles),
+                    )
                 )
+    md: list[str] = []
+    if drawn:  # the key first: every overview names its methods by the codes it maps
+        drawn.insert(0, ("methods_key.png", partial(F.methods_key, styles)))
+    for name, fn in drawn:
+        _draw(md, captions, figs, name, fn)
     return md

@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.lines import Line2D
 
+from .fonts import use_figure_font
 from .html.figure_png import remember
 from .labels import axis_label, short_name
 
@@ -39,7 +40,7 @@ MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">")
 LINESTYLES = ("-", "--", "-.", ":")
 TRUTH = "k"
 WIDTH_IN = 7.0  # a two-column journal page
-ERROR_LABEL = r"$\theta_e - \theta_m$ (deg)"
+ERROR_LABEL = "θₑ − θₘ (deg)"  # Unicode subscripts: no mathtext, no italic font to embed
 plt.rcParams.update(
     {
         "font.size": 8,
@@ -54,6 +55,7 @@ plt.rcParams.update(
         "svg.fonttype": "none",
     }
 )
+use_figure_font()  # DejaVu Sans cut to the figures' blocks: the PDFs' font subsetting 15x faster
 
 
 @dataclass(frozen=True)
@@ -164,17 +166,28 @@ def save(fig: plt.Figure, path: Path) -> None:
     path : Path
         The PNG's path (``.png``); the PDF gets the same stem.
     """
-    # The layout and the tight box once for both files (each savefig with bbox_inches="tight"
-    # would draw twice and run the constrained layout each time: 4 draws, 4 layouts): one draw
-    # lays the figure out (without rasterising it), the layout is then frozen, and both files
-    # crop to the same box. The engine is removed, not set to "none": savefig still draws once
-    # without rendering before printing when the figure has any engine, even the "none"
-    # placeholder (matplotlib's print_figure), which would be 2 more layout draws per figure.
-    fig.draw_without_rendering()
+    # The layout and the tight box once for both files. Each savefig with bbox_inches="tight"
+    # would draw twice and run the constrained layout each time (4 draws, 4 layouts); a draw
+    # without rendering before the layout would be a fifth. The engine is run by itself (it
+    # measures the artists it places; the files are byte-identical to a drawn layout's) and
+    # then removed, not set to "none": savefig still draws once without rendering before
+    # printing when the figure has any engine, even the "none" placeholder (matplotlib's
+    # print_figure). So each file costs one rendering draw and nothing more.
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        engine.execute(fig)
     box = fig.get_tightbbox().padded(plt.rcParams["savefig.pad_inches"])
     with plt.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
         fig.set_layout_engine(None)  # None with both rc layouts off: no engine at all
-    fig.savefig(path, dpi=DPI, bbox_inches=box, metadata={"Software": None})
+    # zlib level 1, not Pillow's 6: 0.13 s instead of 0.23 s for a 2134 × 1993 figure,
+    # the file 18 % larger (the PDF beside it is the publication copy)
+    fig.savefig(
+        path,
+        dpi=DPI,
+        bbox_inches=box,
+        metadata={"Software": None},
+        pil_kwargs={"compress_level": 1},
+    )
     # the page's copy from the pixels just rendered: the page need not decode the PNG again
     remember(path, np.asarray(fig.canvas.buffer_rgba()))  # type: ignore[attr-defined]
     fig.savefig(path.with_suffix(".pdf"), bbox_inches=box, metadata={"CreationDate": None})
@@ -610,19 +623,57 @@ def pose_errors(
     )
 
 
+#: Columns of the overview's colour map at most: about 3 device pixels each at 300 dpi.
+OVERVIEW_BINS = 600
+
+
+def extreme_bins(values: np.ndarray, bins: int) -> tuple[np.ndarray, np.ndarray]:
+    """Decimate rows of a signal to ``bins`` columns, each the signed value of largest magnitude.
+
+    A bin's mean would average a zero-mean error away; its extreme keeps every peak that
+    the full-resolution signal shows (min/max decimation), so the colour map shows no
+    smaller error than the curve it replaces.
+
+    Parameters
+    ----------
+    values : ndarray, shape (M, T)
+        One signal per row, NaN where undefined.
+    bins : int
+        Columns wanted; ``min(bins, T)`` are made, of as equal a number of frames as can be.
+
+    Returns
+    -------
+    extremes : ndarray, shape (M, min(bins, T))
+        The signed value of largest absolute value in each bin, ignoring NaNs (NaN where a
+        bin has no finite value).
+    starts : ndarray of int, shape (min(bins, T) + 1,)
+        The frame edges of the bins (``starts[-1] == T``).
+    """
+    n = values.shape[1]
+    edges = np.linspace(0, n, min(bins, n) + 1).round().astype(int)
+    with np.errstate(invalid="ignore"):
+        hi = np.fmax.reduceat(values, edges[:-1], axis=1)
+        lo = np.fmin.reduceat(values, edges[:-1], axis=1)
+    return np.where(~(np.abs(lo) > np.abs(hi)), hi, lo), edges
+
+
 def overview(
     series: Mapping[str, pd.DataFrame], styles: Mapping[str, Style], unit: str, path: Path
 ) -> str:
-    """Draw the error over time of every method of a unit, one facet per method (shared axes).
+    """Draw the error over time of every method of a unit: one row of a colour map per method.
 
-    The angle error θ_e − θ_m where the truth is an angle, else the orientation error.
+    The angle error θ_e − θ_m where the truth is an angle (a diverging map centred on 0),
+    else the orientation error (a sequential map from 0). The whole experiment's methods
+    fit one axes, in the plan's order, so they compare at a glance and the figure does not
+    grow a panel per method; each column is the signed extreme of its bin
+    (:func:`extreme_bins`). Beside it, each row's RMS error over the frames scored.
 
     Parameters
     ----------
     series : mapping of str to pandas.DataFrame
-        Method → the cell's stored series.
+        Method → the cell's stored series, the same frames for every method.
     styles : mapping of str to Style
-        Every method, in the plan's order, and its style.
+        Every method, in the plan's order, and its style (its code labels its row).
     unit : str
         The unit (``trial_id/cluster``), named in the caption.
     path : Path
@@ -633,34 +684,73 @@ def overview(
     str
         The figure's caption.
     """
+    from matplotlib.colors import Normalize
+
     methods = [m for m in styles if m in series]
     angle = all("est_deg" in series[m] for m in methods)
-    ncols = 3 if len(methods) > 4 else 2 if len(methods) > 1 else 1
-    nrows = -(-len(methods) // ncols)
-    fig, axes = _grid(nrows, ncols, 1.2, sharex=True, sharey=True)
-    for ax, m in zip(axes.flat, methods):
-        s, st = series[m], styles[m]
-        err = s["est_deg"] - s["true_deg"] if angle else s["orientation_err_deg"]
-        ax.plot(s["time_s"], err, color=st.color, lw=0.4)
-        ax.axhline(0, color=TRUTH, lw=0.4)
-        ax.set_title(st.title)
-    for ax in axes.flat[len(methods) :]:
-        ax.set_visible(False)
-    for ax in axes[:, 0]:
-        ax.set_ylabel(ERROR_LABEL if angle else axis_label("orientation_err_deg"))
-    for j in range(ncols):
-        axes[-1, j].set_xlabel(axis_label("time_s"))
-        axes[-1, j].xaxis.set_tick_params(labelbottom=True)
-    _key(fig, styles, truth=False)
+    time_s = series[methods[0]]["time_s"].to_numpy(float)
+    err = np.full((len(methods), len(time_s)), np.nan)
+    for i, m in enumerate(methods):
+        s = series[m]
+        e = (s["est_deg"] - s["true_deg"] if angle else s["orientation_err_deg"]).to_numpy(float)
+        err[i, : min(len(e), len(time_s))] = e[: len(time_s)]
+    shown, edges = extreme_bins(err, OVERVIEW_BINS)
+    finite = np.abs(err[np.isfinite(err)])
+    # the 99th percentile of |error|: one method's worst frames must not wash out the others
+    limit = float(np.percentile(finite, 99)) if finite.size else 1.0
+    limit = limit if limit > 0 else 1.0
+    norm = Normalize(-limit, limit) if angle else Normalize(0.0, limit)
+    fig = plt.figure(figsize=(WIDTH_IN, 0.14 * len(methods) + 1.3), layout="constrained")
+    grid = fig.add_gridspec(1, 2, width_ratios=(5, 1))
+    ax = fig.add_subplot(grid[0])
+    bar_ax = fig.add_subplot(grid[1], sharey=ax)
+    step = np.diff(time_s).mean() if len(time_s) > 1 else 1.0
+    image = ax.imshow(
+        np.ma.masked_invalid(shown),
+        aspect="auto",
+        interpolation="none",
+        cmap="RdBu_r" if angle else "viridis",
+        norm=norm,
+        extent=(time_s[0], time_s[-1] + step, len(methods) - 0.5, -0.5),
+    )
+    ax.set_yticks(range(len(methods)), [styles[m].code for m in methods])
+    ax.set_xlabel(axis_label("time_s"))
+    ax.set_ylabel("method")
+    label = ERROR_LABEL if angle else axis_label("orientation_err_deg")
+    fig.colorbar(
+        image,
+        ax=ax,
+        location="top",
+        extend="both" if angle else "max",
+        label=label,
+        shrink=0.6,
+        aspect=40,
+    )
+    with np.errstate(invalid="ignore"):
+        rms = np.sqrt(np.nanmean(err**2, axis=1))
+    for i, m in enumerate(methods):
+        bar_ax.plot(rms[i], i, styles[m].marker, color=styles[m].color, ms=3.5)
+    bar_ax.set_xlabel("RMS (deg)")
+    bar_ax.set_xlim(left=0)
+    bar_ax.tick_params(axis="y", labelleft=False)
     save(fig, path)
     what = "angle error θ_e − θ_m" if angle else "orientation error"
-    return f"All methods on {unit}: the {what} over time, one facet per method (shared axes)."
+    frames = int(np.median(np.diff(edges))) if len(edges) > 1 else 1
+    return (
+        f"All methods on {unit}: the {what} over time, one row per method (codes: the methods "
+        "key; colour: each column "
+        f"is the error of largest magnitude in its {frames}-frame bin, the colour scale "
+        "clipped at the 99th percentile of |error|), and each method's RMS error (right)."
+    )
 
 
 def measure_by_method(
     cells: pd.DataFrame, measure: str, styles: Mapping[str, Style], path: Path
 ) -> str:
     """Draw the distribution of one cell measure over trials: one facet per cluster, one box per method.
+
+    The methods are rows (codes on the y axis, mapped in the key), in the plan's order and
+    at the same height in every facet, so that a whole experiment's methods stay legible.
 
     Parameters
     ----------
@@ -669,7 +759,7 @@ def measure_by_method(
     measure : str
         A measure column of the cells table, e.g. ``"rms_deg"``.
     styles : mapping of str to Style
-        Every method and its style (codes on the x axis, mapped in the key).
+        Every method and its style.
     path : Path
         Where to save the PNG (the PDF beside it).
 
@@ -682,30 +772,68 @@ def measure_by_method(
     clusters = list(dict.fromkeys(ok["cluster"]))
     ncols = min(len(clusters), 3)
     nrows = -(-len(clusters) // ncols)
-    fig, axes = _grid(nrows, ncols, 2.4)
-    for ax, cl in zip(axes.flat, clusters):
+    row = {m: i for i, m in enumerate(styles)}
+    fig, axes = _grid(nrows, ncols, 0.14 * len(styles) + 0.9)
+    for n, (ax, cl) in enumerate(zip(axes.flat, clusters)):
         g = ok[ok["cluster"] == cl]
         methods = [m for m in styles if m in set(g["method"])]
         data = [g.loc[g["method"] == m, measure].astype(float).to_numpy() for m in methods]
         box = ax.boxplot(
-            data, patch_artist=True, widths=0.6, showfliers=False, medianprops={"color": TRUTH}
+            data,
+            positions=[row[m] for m in methods],
+            orientation="horizontal",
+            patch_artist=True,
+            widths=0.6,
+            showfliers=False,
+            medianprops={"color": TRUTH},
         )
         for patch, m in zip(box["boxes"], methods):
             patch.set(facecolor=styles[m].color, alpha=0.55)
-        for x, (m, d) in enumerate(zip(methods, data), start=1):
+        for m, d in zip(methods, data):
             ax.plot(
-                np.full(len(d), x), d, styles[m].marker, color=styles[m].color, ms=2.5, mfc="none"
+                d,
+                np.full(len(d), row[m]),
+                styles[m].marker,
+                color=styles[m].color,
+                ms=2.5,
+                mfc="none",
             )
-        ax.set_xticks(range(1, len(methods) + 1), [styles[m].code for m in methods])
-        ax.set(title=f"cluster {cl}", xlabel="method")
-        ax.set_ylabel(axis_label(measure))
+        ax.set_yticks(range(len(styles)), [s.code for s in styles.values()])
+        ax.set_ylim(len(styles) - 0.5, -0.5)
+        ax.tick_params(axis="y", labelleft=n % ncols == 0)
+        ax.set(title=f"cluster {cl}", xlabel=axis_label(measure))
+        if n % ncols == 0:
+            ax.set_ylabel("method")
     for ax in axes.flat[len(clusters) :]:
         ax.set_visible(False)
+    save(fig, path)
+    return (
+        f"{axis_label(measure)} of every cell by method (rows; codes: the methods key), one facet "
+        "per cluster (each box: the trials of that cluster; points: the cells)."
+    )
+
+
+def methods_key(styles: Mapping[str, Style], path: Path) -> str:
+    """Draw the key shared by the all-methods figures: each method's code, marker and full label.
+
+    Parameters
+    ----------
+    styles : mapping of str to Style
+        Every method, in the plan's order, and its style.
+    path : Path
+        Where to save the PNG (the PDF beside it).
+
+    Returns
+    -------
+    str
+        The figure's caption.
+    """
+    fig = plt.figure(figsize=(WIDTH_IN, 0.2))
     _key(fig, styles, truth=False, lines=False)
     save(fig, path)
     return (
-        f"{axis_label(measure)} of every cell by method, one facet per cluster (each box: the "
-        "trials of that cluster; points: the cells)."
+        "Key of the all-methods figures: each method's code, marker and colour, and its full "
+        "label (prefilter/estimator with every parameter the experiment wrote)."
     )
 
 

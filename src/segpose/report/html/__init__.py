@@ -10,6 +10,6 @@ docs/runner.md, "The report page".
 
 from __future__ import annotations
 
-from .page import write_html
+from .page import page_series, write_html
 
-__all__ = ["write_html"]
+__all__ = ["page_series", "write_html"]

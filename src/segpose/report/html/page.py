@@ -59,13 +59,42 @@ def _labels() -> dict[str, str]:
     return {m.name: m.label for m in MEASURES}
 
 
-def page_data(out: Path) -> tuple[dict[str, Any], str]:
+def page_series(out: Path) -> tuple[dict[str, Any], str]:
+    """The page's per-trial series (:func:`~.series.trial_series`) of output directory ``out``.
+
+    Independent of the figures, so :func:`segpose.report.build_report` reads them while
+    the figures are drawn.
+
+    Parameters
+    ----------
+    out : Path
+        An output directory whose tables are written.
+
+    Returns
+    -------
+    series : dict
+        The series index (JSON-ready).
+    arrays : str
+        The series array pool (JSON text).
+    """
+    cells = pd.read_parquet(out / "cells.parquet")
+    apexes = pd.read_parquet(out / "apexes.parquet")
+    joints_file = out / "joints.parquet"
+    joints = pd.read_parquet(joints_file) if joints_file.exists() else None
+    return trial_series(cells, apexes, joints, CellStore(out))
+
+
+def page_data(
+    out: Path, series: tuple[dict[str, Any], str] | None = None
+) -> tuple[dict[str, Any], str]:
     """The page's data (JSON-ready) and its series array pool (JSON text).
 
     Parameters
     ----------
     out : Path
         An output directory whose report tables and figures are written.
+    series : tuple, optional
+        :func:`page_series` of ``out`` if already read.
 
     Returns
     -------
@@ -81,10 +110,7 @@ def page_data(out: Path) -> tuple[dict[str, Any], str]:
         json.loads(manifest_file.read_text(encoding="utf-8")) if manifest_file.is_file() else {}
     )
     cells = pd.read_parquet(out / "cells.parquet")
-    apexes = pd.read_parquet(out / "apexes.parquet")
-    joints_file = out / "joints.parquet"
-    joints = pd.read_parquet(joints_file) if joints_file.exists() else None
-    series, arrays = trial_series(cells, apexes, joints, CellStore(out))
+    index, arrays = series if series is not None else page_series(out)
     n_ok = int((cells["status"] == "ok").sum())
     data = {
         "title": f"{plan['experiment']}: segpose report",
@@ -92,7 +118,7 @@ def page_data(out: Path) -> tuple[dict[str, Any], str]:
         "verdicts": VERDICTS,
         "labels": _labels(),
         "methodLabels": method_labels(plan),
-        "series": series,
+        "series": index,
         "figures": _figures(out),
         "experiment": experiment_html(plan, manifest, len(cells), n_ok),
     }
@@ -141,13 +167,15 @@ def render(data: dict[str, Any], arrays: str) -> str:
     return page
 
 
-def write_html(out: str | Path) -> Path:
+def write_html(out: str | Path, series: tuple[dict[str, Any], str] | None = None) -> Path:
     """Write ``<out>/report.html`` from the output directory's tables, store and figures.
 
     Parameters
     ----------
     out : str or Path
         An output directory whose report (tables, figures) has been built.
+    series : tuple, optional
+        Its :func:`page_series`, if already read (else read here).
 
     Returns
     -------
@@ -155,7 +183,7 @@ def write_html(out: str | Path) -> Path:
         The page written.
     """
     out = Path(out)
-    data, arrays = page_data(out)
+    data, arrays = page_data(out, series)
     path = out / PAGE
     path.write_text(render(data, arrays), encoding="utf-8")
     return path
