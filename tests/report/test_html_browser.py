@@ -56,14 +56,14 @@ def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
 class Page:
     """One opened report page, with the console errors and the requests it tried."""
 
-    def __init__(self, context: Any, out: Path) -> None:
+    def __init__(self, context: Any, out: Path, fragment: str = "") -> None:
         self.errors: list[str] = []
         self.requests: list[str] = []
         self.page = context.new_page()
         self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
         self.page.on("pageerror", lambda e: self.errors.append(str(e)))
         self.page.route("**/*", self._route)
-        self.page.goto((out / "report.html").as_uri())
+        self.page.goto((out / "report.html").as_uri() + (f"#{fragment}" if fragment else ""))
         self.page.wait_for_selector("body[data-ready='1']", timeout=30_000)
         # the plots are drawn when their section is scrolled to
         self.page.locator("#trials").scroll_into_view_if_needed()
@@ -148,3 +148,31 @@ def test_the_pendulum_page_draws_the_angle_epct_and_backbone(browser: Any, tmp_p
         assert len(traces) >= 3, plot  # the truth and every method of the unit
     assert page.errors == [] and page.requests == []
     page.page.screenshot(path=str(tmp_path / "pendulum.png"))
+
+
+def test_a_saved_view_reopens_the_page_as_it_was_left(browser: Any) -> None:
+    """The filters and the trial go into the address (#view:…); opening that address
+    anew applies them before anything is shown."""
+    first = Page(browser, sta_output())
+    entries = first.page.evaluate("history.length")
+    first.page.select_option("#filter-segment", "shank")
+    options = first.page.eval_on_selector_all("#trial-choice option", "os => os.map(o => o.text)")
+    first.page.select_option("#trial-choice", label=options[-1])
+    url = first.page.url
+    assert "#view:" in url and "segment=shank" in url
+    shown = first.visible_column("leaderboard", "segment")
+    curve = first.curve("plot-orientation")
+    assert first.page.evaluate("history.length") == entries  # replaced: no entry per choice
+    first.page.close()
+
+    again = Page(browser, sta_output(), fragment=url.split("#", 1)[1])
+    assert again.page.input_value("#filter-segment") == "shank"
+    assert again.visible_column("leaderboard", "segment") == shown == ["shank"] * len(shown)
+    chosen = again.page.eval_on_selector("#trial-choice", "s => s.selectedOptions[0].text")
+    assert chosen == options[-1]
+    assert again.curve("plot-orientation") == curve
+    # a section link of the menu is not a view: the filters stay
+    again.page.click("nav a[href='#leaderboard']")
+    assert again.page.input_value("#filter-segment") == "shank"
+    assert again.errors == [] and again.requests == []
+    again.page.close()

@@ -657,6 +657,20 @@ def extreme_bins(values: np.ndarray, bins: int) -> tuple[np.ndarray, np.ndarray]
     return np.where(~(np.abs(lo) > np.abs(hi)), hi, lo), edges
 
 
+def _error_rows(
+    series: Mapping[str, pd.DataFrame], methods: Sequence[str], angle: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """The frame times and one row of error per method (θ_e − θ_m, else the orientation
+    error), NaN-padded to the first method's frames."""
+    time_s = series[methods[0]]["time_s"].to_numpy(float)
+    err = np.full((len(methods), len(time_s)), np.nan)
+    for i, m in enumerate(methods):
+        s = series[m]
+        e = (s["est_deg"] - s["true_deg"] if angle else s["orientation_err_deg"]).to_numpy(float)
+        err[i, : min(len(e), len(time_s))] = e[: len(time_s)]
+    return time_s, err
+
+
 def overview(
     series: Mapping[str, pd.DataFrame], styles: Mapping[str, Style], unit: str, path: Path
 ) -> str:
@@ -688,12 +702,7 @@ def overview(
 
     methods = [m for m in styles if m in series]
     angle = all("est_deg" in series[m] for m in methods)
-    time_s = series[methods[0]]["time_s"].to_numpy(float)
-    err = np.full((len(methods), len(time_s)), np.nan)
-    for i, m in enumerate(methods):
-        s = series[m]
-        e = (s["est_deg"] - s["true_deg"] if angle else s["orientation_err_deg"]).to_numpy(float)
-        err[i, : min(len(e), len(time_s))] = e[: len(time_s)]
+    time_s, err = _error_rows(series, methods, angle)
     shown, edges = extreme_bins(err, OVERVIEW_BINS)
     finite = np.abs(err[np.isfinite(err)])
     # the 99th percentile of |error|: one method's worst frames must not wash out the others

@@ -68,6 +68,7 @@
         state.filters[f.key] = sel.value;
         renderAllTables();
         refreshTrialChoices();
+        saveView();
       });
       bar.appendChild(el("label", {}, [document.createTextNode(f.label + " "), sel]));
     }
@@ -110,9 +111,10 @@
     a.remove();
   }
   function copyText(text, button) {
+    const label = button.textContent;
     const done = () => {
       button.textContent = "copied";
-      setTimeout(() => (button.textContent = "copy as LaTeX"), 1500);
+      setTimeout(() => (button.textContent = label), 1500);
     };
     const fallback = () => {
       const ta = el("textarea", {});
@@ -251,7 +253,65 @@
       if (unitPasses(u)) sel.appendChild(el("option", { value: String(i), text: u.title }));
     });
     if ([...sel.options].some((o) => o.value === keep)) sel.value = keep;
+    if (state.trial) {  // a saved view's trial, once
+      const hit = [...sel.options].find((o) => o.text === state.trial);
+      if (hit) sel.value = hit.value;
+      state.trial = "";
+    }
     drawTrial();
+  }
+
+  // ---------- saved views: the filters and the trial in the address ----------
+  // #view:segment=thigh&prefilter=none&trial=<title>: a link that opens the page as it was
+  // left (a fragment: nothing is requested, and the file stays one file). The section
+  // links of the menu (#leaderboard, ...) are not views and leave the filters as they are.
+  const VIEW = "#view:";
+  function viewFromHash() {
+    const view = {};
+    if (!location.hash.startsWith(VIEW)) return null;
+    for (const part of location.hash.slice(VIEW.length).split("&")) {
+      const i = part.indexOf("=");
+      if (i > 0) view[decodeURIComponent(part.slice(0, i))] = decodeURIComponent(part.slice(i + 1));
+    }
+    return view;
+  }
+  function viewHash() {
+    const enc = encodeURIComponent;
+    const parts = [];
+    for (const f of FILTERS) if (state.filters[f.key]) parts.push(enc(f.key) + "=" + enc(state.filters[f.key]));
+    const t = document.getElementById("trial-choice");
+    if (t && trialsShown && t.selectedOptions.length) parts.push("trial=" + enc(t.selectedOptions[0].text));
+    return VIEW + parts.join("&");
+  }
+  let savedHash = "";
+  function saveView() {
+    savedHash = viewHash();
+    location.replace(savedHash);  // the current history entry, not a new one
+  }
+  function applyView(view) {
+    for (const f of FILTERS) {
+      const sel = document.getElementById("filter-" + f.key);
+      if (!sel) continue;
+      const want = view[f.key] || "";
+      sel.value = [...sel.options].some((o) => o.value === want) ? want : "";
+      state.filters[f.key] = sel.value;
+    }
+    state.trial = view.trial || "";
+  }
+  function buildViews() {
+    const bar = document.getElementById("filters");
+    const button = el("button", { type: "button", id: "copy-view", text: "Copy a link to this view" });
+    button.addEventListener("click", () => copyText(location.href.split("#")[0] + viewHash(), button));
+    bar.appendChild(button);
+    const view = viewFromHash();
+    if (view) applyView(view);
+    window.addEventListener("hashchange", () => {
+      const again = viewFromHash();
+      if (!again || location.hash === savedHash) return;  // a section link, or our own
+      applyView(again);
+      renderAllTables();
+      refreshTrialChoices();
+    });
   }
   // an array of the pool: int16 codes of lo + (code + 32767) * step, -32768 = NaN (a gap);
   // decoded when its trial is first drawn (segpose.report.html.series.encode)
@@ -348,7 +408,7 @@
   function buildTrials() {
     const sel = document.getElementById("trial-choice");
     if (!sel) return;
-    sel.addEventListener("change", drawTrial);
+    sel.addEventListener("change", () => { drawTrial(); saveView(); });
     const section = document.getElementById("trials");
     const start = () => {
       if (trialsShown) return;
@@ -383,6 +443,7 @@
 
   performance.mark("segpose-start");
   buildFilters();
+  buildViews();
   performance.mark("segpose-filters");
   buildTables();
   performance.mark("segpose-tables");
