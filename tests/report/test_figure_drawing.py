@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import os
+import pickle
+import subprocess
+import sys
 from functools import partial
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 
 from segpose.report import figures as F
-from segpose.report.figure_sets import _draw, drawing_in_parallel, embed
+from segpose.report.figure_sets import _draw, drawing_in_parallel, embed, later
 
 
 def _panel(text: str, path: Path) -> str:
@@ -73,3 +76,31 @@ def test_a_worker_that_dies_loses_no_figure(tmp_path: Path) -> None:
     for name in ("dies", "f0", "f1", "f2", "f3"):
         assert (tmp_path / "d" / f"{name}.png").is_file()
         assert (tmp_path / "d" / f"{name}.pdf").read_bytes().startswith(b"%PDF")
+
+
+def test_a_named_figure_is_drawn_by_the_worker_that_imports_it(tmp_path: Path) -> None:
+    styles = F.method_styles(["p0/e", "p1/e"], {"p0/e": "p0[x=1]/e"})
+    key = later("figures.methods_key", styles)
+    assert pickle.loads(pickle.dumps(key)) == key
+    for workers in (1, 2):
+        figs = tmp_path / str(workers)
+        figs.mkdir()
+        md: list[str] = []
+        captions: dict[str, str] = {}
+        with drawing_in_parallel(md, captions, figs, workers=workers):
+            _draw(md, captions, figs, "k.png", key)
+        assert captions["k.png"].startswith("Key of the all-methods figures")
+    assert (tmp_path / "1" / "k.png").read_bytes() == (tmp_path / "2" / "k.png").read_bytes()
+
+
+def test_planning_the_figures_imports_no_matplotlib() -> None:
+    """The report's own process names the figures (``later``) and never imports matplotlib:
+    the workers would wait 1-2 s for it before their first figure."""
+    code = (
+        "import sys\n"
+        "import segpose.report, segpose.report.document, segpose.report.figure_sets as fs\n"
+        "from segpose.report.styles import method_styles\n"
+        "fs.later('figures.overview', {}, method_styles(['a/b']), 'u')\n"
+        "sys.exit(1 if 'matplotlib' in sys.modules else 0)\n"
+    )
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

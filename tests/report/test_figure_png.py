@@ -10,13 +10,14 @@ from PIL import Image
 
 from segpose.report import figures as F
 from segpose.report.html import figure_png
+from segpose.report.styles import PALETTE
 
 
 def _figure() -> plt.Figure:
     fig, axes = F._grid(2, 2, 1.2, sharex=True)
     t = np.linspace(0, 3, 400)
     for i, ax in enumerate(axes.flat):
-        ax.plot(t, np.sin((i + 1) * t), color=F.PALETTE[i])
+        ax.plot(t, np.sin((i + 1) * t), color=PALETTE[i])
         ax.set_title(f"panel {i}")
     return fig
 

@@ -8,6 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pytest
+from matplotlib.collections import PathCollection
 from PIL import Image
 
 from segpose.errors import ExperimentError
@@ -265,12 +266,27 @@ def test_by_method_is_faceted_by_cluster(drawn: list[plt.Figure], tmp_path: Path
         assert shown == (["A", "B", "C"] if n == 0 else [])
         assert ax.get_xlabel() == "angle RMS error (°)"
         g = cells[cells.cluster == c]
+        points = np.concatenate(
+            [
+                pc.get_offsets()
+                for pc in ax.collections
+                if len(pc.get_offsets()) and isinstance(pc, PathCollection)
+            ]
+        )
         for row, m in enumerate(("a/x", "b/x", "c/x")):
-            pts = [ln for ln in ax.get_lines() if ln.get_marker() == styles[m].marker]
             want = np.sort(g.loc[g.method == m, "rms_deg"].to_numpy())
-            got = np.sort(np.concatenate([ln.get_xdata() for ln in pts])) if pts else []
-            assert np.allclose(got, want)
-            assert all(np.all(ln.get_ydata() == row) for ln in pts)
+            assert np.allclose(
+                np.sort(points[points[:, 1] == row, 0]), want
+            )  # every cell, on its row
+            # the box: matplotlib's quartiles of the row's values (the polygon's x extent)
+            if len(want):
+                (box,) = [
+                    p
+                    for p in ax.collections[0].get_paths()
+                    if np.isclose(p.vertices[:, 1].min() + p.vertices[:, 1].max(), 2 * row)
+                ]
+                q1, q3 = np.percentile(want, [25, 75])
+                assert np.allclose([box.vertices[:, 0].min(), box.vertices[:, 0].max()], [q1, q3])
         top = g["rms_deg"].max()
         assert ax.get_xlim()[1] >= top and ax.get_xlim()[1] < 2 * top + 0.5
     assert not fig.legends  # the key is its own figure (methods_key)

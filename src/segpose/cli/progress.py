@@ -144,7 +144,8 @@ class _ReportProgress:
             self.bar.update(done - self.bar.n)
             return
         if done == 0:
-            click.echo(f"segpose: report: {total} steps (tables, then figures)", err=True)
+            steps = f"{total} steps (figures drawn while the tables are written)"
+            click.echo(f"segpose: report: {steps}", err=True)
             return
         click.echo(
             f"segpose: report [{done}/{total}] {_short(what, 80)} "

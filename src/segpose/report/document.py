@@ -23,6 +23,7 @@ from .figure_sets import (
     comparison_figures,
     drawing_in_parallel,
     figure_comparisons,
+    later,
     overview_figures,
     slug,
     start_drawing_processes,
@@ -34,6 +35,7 @@ from .labels import method_labels
 from .readings import conditions_section
 from .signals import signal_figures
 from .spm import spm_section
+from .styles import method_styles
 from .summaries import (
     MAX_ROWS_MD,
     TABLE_KEYS,
@@ -58,7 +60,6 @@ def _joint_figures(
     compared: list[list[str]],
 ) -> list[str]:
     """Joint-angle figures of one trial (``[report] trial`` or the first with joints)."""
-    from . import figures as F
     from .joints import joint_series
 
     trial = cfg.get("trial") if cfg.get("trial") in set(joints["trial_id"]) else None
@@ -81,9 +82,9 @@ def _joint_figures(
         title = f"{name} of {g['trial'].iloc[0]}"
         # the methods of the figure comparisons, when the joint has them (else every method)
         chosen = [m for m in dict.fromkeys(m for c in compared for m in c) if m in angles]
-        styles = F.method_styles(chosen or list(angles), labels)
+        styles = method_styles(chosen or list(angles), labels)
         sequence = str(g["sequence"].iloc[0])
-        draw = partial(F.joint_angles, time_s, angles, sequence, title, styles=styles)
+        draw = later("figures.joint_angles", time_s, angles, sequence, title, styles=styles)
         _draw(md, captions, figs, fname, draw)
     return md
 
@@ -184,7 +185,7 @@ def _tables_sections(
     md += conditions_section(out, tables, written)  # the companion conditions run (readings.py)
     md += _leaderboard_section(out, tables, figs, written, captions)
     md += axes_section(out, tables, written)
-    md += spm_section(out, plan, cells, tables, figs, written)  # curves and SPM (report/spm.py)
+    md += spm_section(out, plan, cells, tables, figs, written, captions)  # report/spm.py
     md += _failed_section(cells, tables)
     write_tex_document(tables, written)
     return md

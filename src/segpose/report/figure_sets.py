@@ -13,12 +13,13 @@ from __future__ import annotations
 import multiprocessing
 import multiprocessing.context
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from contextvars import ContextVar
-from functools import partial
+from dataclasses import dataclass, field
+from importlib import import_module
 from multiprocessing import forkserver
 from pathlib import Path
 from typing import Any
@@ -30,8 +31,55 @@ from ..measures import FIGURE_KINDS, names
 from ..store import CellStore
 from .html.figure_png import handed_over, receive
 from .labels import method_labels
+from .styles import method_styles
 
 PageCopies = dict[str, tuple[tuple[int, int], str]]
+
+
+@dataclass(frozen=True)
+class Later:
+    """A figure to draw, named rather than imported: ``function(*args, path, **kwargs)``.
+
+    The process that asks for the figures then never imports matplotlib (1.7 s, and the
+    workers would wait for it); the drawing process imports the module when it draws.
+
+    Parameters
+    ----------
+    function : str
+        ``"<module>.<name>"`` of :mod:`segpose.report` (``"figures.overview"``).
+    args : tuple
+        The arguments before the figure's path.
+    kwargs : mapping
+        The keyword arguments.
+    """
+
+    function: str
+    args: tuple[Any, ...] = ()
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+
+    def __call__(self, path: Path) -> str:
+        module, _, name = self.function.rpartition(".")
+        draw = getattr(import_module(f".{module}", __package__), name)
+        return str(draw(*self.args, path, **self.kwargs))
+
+
+def later(function: str, *args: Any, **kwargs: Any) -> Later:
+    """The figure ``function(*args, path, **kwargs)`` of :class:`Later`, to give :func:`_draw`.
+
+    Parameters
+    ----------
+    function : str
+        ``"<module>.<name>"`` of a drawing function of :mod:`segpose.report`, e.g.
+        ``"figures.angles"``; it takes the figure's path after ``args``.
+    *args, **kwargs
+        Its other arguments (pickled to the drawing process).
+
+    Returns
+    -------
+    Later
+        The call, made when the figure is drawn.
+    """
+    return Later(function, args, kwargs)
 
 
 def default_methods(plan: dict[str, Any]) -> list[str]:
@@ -393,23 +441,24 @@ def comparison_figures(
     list of str
         The section's Markdown lines.
     """
-    from . import figures as F
-
     series, apx, rows = data
-    styles = F.method_styles(comparison["methods"], method_labels(plan))
+    styles = method_styles(comparison["methods"], method_labels(plan))
     unit, kinds = comparison["unit"], comparison["kinds"]
     disp = {r["method"]: (float(r["s_max_hz"]), float(r["s_min_hz"])) for _, r in rows.iterrows()}
     has_angle = any("est_deg" in series.get(m, {}) for m in styles)
     has_apexes = any(m in apx for m in styles)
     has_pose = any("orientation_err_deg" in series.get(m, {}) for m in styles)
     draw: dict[str, tuple[bool, Callable[[Path], str]]] = {
-        "angles": (has_angle, partial(F.angles, series, apx, styles, unit)),
-        "closeup": (has_angle, partial(F.closeup, series, apx, styles, unit)),
-        "amplitudes": (has_apexes, partial(F.amplitudes, apx, styles, unit)),
-        "e_percent": (has_apexes, partial(F.e_percent, apx, styles, unit)),
-        "frequencies": (has_apexes, partial(F.frequencies, apx, styles, unit, dispersion=disp)),
-        "backbone": (has_apexes, partial(F.backbones, apx, styles, unit)),
-        "pose_errors": (has_pose, partial(F.pose_errors, series, styles, unit)),
+        "angles": (has_angle, later("figures.angles", series, apx, styles, unit)),
+        "closeup": (has_angle, later("figures.closeup", series, apx, styles, unit)),
+        "amplitudes": (has_apexes, later("figures.amplitudes", apx, styles, unit)),
+        "e_percent": (has_apexes, later("figures.e_percent", apx, styles, unit)),
+        "frequencies": (
+            has_apexes,
+            later("figures.frequencies", apx, styles, unit, dispersion=disp),
+        ),
+        "backbone": (has_apexes, later("figures.backbones", apx, styles, unit)),
+        "pose_errors": (has_pose, later("figures.pose_errors", series, styles, unit)),
     }
     title = comparison["title"] or ", ".join(s.code + ": " + s.label for s in styles.values())
     md = [f"### {unit}", "", f"Methods compared: {title}.", ""]
@@ -454,28 +503,28 @@ def overview_figures(
     list of str
         The Markdown lines.
     """
-    from . import figures as F
-
-    styles = F.method_styles(
+    styles = method_styles(
         plan.get("methods") or list(dict.fromkeys(cells["method"])), method_labels(plan)
     )
     drawn: list[tuple[str, Callable[[Path], str]]] = []
     for unit in units:
         series = unit_series.get(unit, {})
         if len(series) > 1:
-            drawn.append((f"overview__{slug(unit)}.png", partial(F.overview, series, styles, unit)))
+            drawn.append(
+                (f"overview__{slug(unit)}.png", later("figures.overview", series, styles, unit))
+            )
     if cells["unit"].nunique() > 1 and int((cells["status"] == "ok").sum()):
         for measure in names(figure="by_method"):
             if np.isfinite(cells[measure].astype(float)).any():
                 drawn.append(
                     (
                         f"by_method__{measure}.png",
-                        partial(F.measure_by_method, cells, measure, styles),
+                        later("figures.measure_by_method", cells, measure, styles),
                     )
                 )
     md: list[str] = []
     if drawn:  # the key first: every overview names its methods by the codes it maps
-        drawn.insert(0, ("methods_key.png", partial(F.methods_key, styles)))
+        drawn.insert(0, ("methods_key.png", later("figures.methods_key", styles)))
     for name, fn in drawn:
         _draw(md, captions, figs, name, fn)
     return md

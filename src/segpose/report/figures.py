@@ -16,7 +16,6 @@ shared axes) rather than overlaid; axes are labelled with their units
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -31,13 +30,10 @@ from matplotlib.lines import Line2D
 
 from .fonts import use_figure_font
 from .html.figure_png import remember
-from .labels import axis_label, short_name
+from .labels import axis_label
+from .styles import Style, method_styles
 
 DPI = 300
-#: Okabe & Ito (2008) colours, black (the truth's) left out, yellow last (least contrast).
-PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#F0E442")
-MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">")
-LINESTYLES = ("-", "--", "-.", ":")
 TRUTH = "k"
 WIDTH_IN = 7.0  # a two-column journal page
 ERROR_LABEL = "θₑ − θₘ (deg)"  # Unicode subscripts: no mathtext, no italic font to embed
@@ -56,69 +52,6 @@ plt.rcParams.update(
     }
 )
 use_figure_font()  # DejaVu Sans cut to the figures' blocks: the PDFs' font subsetting 15x faster
-
-
-@dataclass(frozen=True)
-class Style:
-    """How one method is drawn.
-
-    Parameters
-    ----------
-    color : str
-        Line and marker colour.
-    marker : str
-        Matplotlib marker.
-    linestyle : str
-        Matplotlib line style.
-    code : str
-        The short code shown in panel titles (``"A"``).
-    label : str
-        The method's full display label, in the key.
-    """
-
-    color: str
-    marker: str
-    linestyle: str
-    code: str
-    label: str
-
-    @property
-    def title(self) -> str:
-        """``code: plugin/plugin`` for a panel title (the key gives the parameters)."""
-        return f"{self.code}: {short_name(self.label)}"
-
-
-def method_styles(
-    methods: Sequence[str], labels: Mapping[str, str] | None = None
-) -> dict[str, Style]:
-    """Give each method a distinct colour, marker, line style and code, in the order given.
-
-    Parameters
-    ----------
-    methods : sequence of str
-        The methods of one figure (their order decides their style and code).
-    labels : mapping of str to str, optional
-        Method → display label (default: the method itself).
-
-    Returns
-    -------
-    dict of str to Style
-        Colour ``i mod 7``, marker ``i mod 9`` and line style ``i mod 4`` of the i-th
-        method: no two of the first 252 methods share all three; code A, B, ….
-    """
-    from .labels import method_codes
-
-    codes = method_codes(methods)
-    return {
-        m: Style(
-            PALETTE[i % len(PALETTE)],
-            MARKERS[i % len(MARKERS)],
-            LINESTYLES[i % len(LINESTYLES)],
-            codes[m],
-            (labels or {}).get(m, m),
-        )
-        for i, m in enumerate(dict.fromkeys(methods))
-    }
 
 
 def _key(
@@ -787,26 +720,7 @@ def measure_by_method(
         g = ok[ok["cluster"] == cl]
         methods = [m for m in styles if m in set(g["method"])]
         data = [g.loc[g["method"] == m, measure].astype(float).to_numpy() for m in methods]
-        box = ax.boxplot(
-            data,
-            positions=[row[m] for m in methods],
-            orientation="horizontal",
-            patch_artist=True,
-            widths=0.6,
-            showfliers=False,
-            medianprops={"color": TRUTH},
-        )
-        for patch, m in zip(box["boxes"], methods):
-            patch.set(facecolor=styles[m].color, alpha=0.55)
-        for m, d in zip(methods, data):
-            ax.plot(
-                d,
-                np.full(len(d), row[m]),
-                styles[m].marker,
-                color=styles[m].color,
-                ms=2.5,
-                mfc="none",
-            )
+        _box_rows(ax, data, [row[m] for m in methods], [styles[m] for m in methods])
         ax.set_yticks(range(len(styles)), [s.code for s in styles.values()])
         ax.set_ylim(len(styles) - 0.5, -0.5)
         ax.tick_params(axis="y", labelleft=n % ncols == 0)
@@ -820,6 +734,53 @@ def measure_by_method(
         f"{axis_label(measure)} of every cell by method (rows; codes: the methods key), one facet "
         "per cluster (each box: the trials of that cluster; points: the cells)."
     )
+
+
+def _box_rows(
+    ax: plt.Axes, data: Sequence[np.ndarray], rows: Sequence[int], styles: Sequence[Style]
+) -> None:
+    """Horizontal box plots, one per row, and every value as a point on its row.
+
+    matplotlib's own statistics (:func:`matplotlib.cbook.boxplot_stats`: quartiles, median,
+    whiskers at 1.5 IQR) drawn as a handful of collections, not ``Axes.boxplot``'s six
+    artists per box and a line per method: with an experiment's 48 methods × 3 facets that
+    was 1 000 artists and 2 s a figure. Fliers are not drawn apart (every point is).
+    """
+    from matplotlib.cbook import boxplot_stats
+    from matplotlib.collections import LineCollection, PolyCollection
+
+    half, cap = 0.3, 0.15
+    Segment = list[tuple[float, float]]
+    boxes: list[Segment] = []
+    whiskers: list[Segment] = []
+    medians: list[Segment] = []
+    for st, row in zip(boxplot_stats(list(data), whis=1.5), rows):
+        y = float(row)
+        boxes.append(
+            [(st["q1"], y - half), (st["q3"], y - half), (st["q3"], y + half), (st["q1"], y + half)]
+        )
+        medians.append([(st["med"], y - half), (st["med"], y + half)])
+        whiskers += [
+            [(st["whislo"], y), (st["q1"], y)],
+            [(st["q3"], y), (st["whishi"], y)],
+            [(st["whislo"], y - cap), (st["whislo"], y + cap)],
+            [(st["whishi"], y - cap), (st["whishi"], y + cap)],
+        ]
+    colors = [s.color for s in styles]
+    ax.add_collection(
+        PolyCollection(boxes, facecolors=colors, edgecolors="k", linewidths=0.8, alpha=0.55)
+    )
+    ax.add_collection(LineCollection(whiskers, colors="k", linewidths=0.8))
+    ax.add_collection(LineCollection(medians, colors=TRUTH, linewidths=1.2))
+    for marker in dict.fromkeys(s.marker for s in styles):  # one scatter per marker shape
+        mine = [i for i, s in enumerate(styles) if s.marker == marker]
+        xs = np.concatenate([data[i] for i in mine])
+        ys = np.concatenate([np.full(len(data[i]), rows[i]) for i in mine])
+        edge = [styles[i].color for i in mine for _ in range(len(data[i]))]
+        ax.scatter(
+            xs, ys, s=2.5**2, marker=marker, facecolors="none", edgecolors=edge, linewidths=1.0
+        )
+    ax.autoscale_view()
 
 
 def methods_key(styles: Mapping[str, Style], path: Path) -> str:

@@ -196,8 +196,9 @@ def signal_backbones(
     import numpy as np
 
     from ..store.trials import ANGLE_SIGNAL
-    from .figures import PALETTE, WIDTH_IN, save
+    from .figures import WIDTH_IN, save
     from .labels import axis_label
+    from .styles import PALETTE
 
     names = list(apexes)
     fig, axes = plt.subplots(

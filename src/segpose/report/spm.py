@@ -38,7 +38,7 @@ from ..analysis.curves import (
 )
 from ..store import CellStore
 from ..store.trials import TrialStore
-from .figure_sets import slug
+from .figure_sets import _draw, later, slug
 from .formatting import to_markdown, write_tables
 from .leaderboard import segment_type
 
@@ -354,6 +354,7 @@ def spm_section(
     tables: Path,
     figs: Path,
     written: list[str],
+    captions: dict[str, str] | None = None,
 ) -> list[str]:
     """The report's SPM section (runs with a ``[report] leaderboard``, against its baseline).
 
@@ -369,12 +370,15 @@ def spm_section(
         Where the tables and the figures go.
     written : list of str
         The table files written so far (appended to).
+    captions : dict of str to str, optional
+        Figure file name → caption, completed with the figures drawn.
 
     Returns
     -------
     list of str
         The section's Markdown lines (empty without a leaderboard).
     """
+    captions = {} if captions is None else captions
     board = (plan.get("report") or {}).get("leaderboard")
     if not board:
         return []
@@ -397,8 +401,6 @@ def spm_section(
         if not any(np.isfinite(r.t).any() for r in group["tests"].values()):
             continue
         name = f"spm__{slug(f'{seg}__{pre}' + (f'__{ana}' if ana else ''))}.png"
-        caption = draw_spm(
-            group, baseline, f"{seg}, {pre}" + (f", {ana}" if ana else ""), figs / name
-        )
-        md += [f"![{seg} {pre}](figures/{name})", "", f"*{caption}*", ""]
+        title = f"{seg}, {pre}" + (f", {ana}" if ana else "")
+        _draw(md, captions, figs, name, later("spm.draw_spm", group, baseline, title))
     return md

@@ -56,6 +56,7 @@ from ..plan import (
 from ..plan.executor_options import executor_options
 from ..plan.experiment import check_cell_count
 from ..report import build_report, build_tables
+from ..report.figure_sets import start_drawing_processes
 from ..store import (
     CellOutcome,
     CellStore,
@@ -269,6 +270,10 @@ def _locked_run(
         executor_info = exe.describe()
     result.seconds = time.perf_counter() - t0
     plugin_modules = settings.plugin_modules
+    if report:
+        # the report's drawing processes import matplotlib (about 2 s) on the core that the
+        # single-threaded statistics of the tables leave idle
+        start_drawing_processes()
     _write_outputs(out, experiment, store, result, started, loaded, executor_info, plugin_modules)
     if report:
         build_report(out)
