@@ -39,7 +39,7 @@ ARGS = [
 
 def _outputs() -> list[Path]:
     named = os.environ.get("SEGPOSE_BENCH_OUTPUTS")
-    dirs = [Path(d) for d in named.split(":")] if named else list(DEFAULT)
+    dirs = [Path(d).resolve() for d in named.split(":")] if named else list(DEFAULT)
     return [d for d in dirs if (d / "report.html").is_file()]
 
 

@@ -218,21 +218,23 @@ def _figures_section(
     figs, store = out / "figures", CellStore(out)
     md = ["## Figures", ""]
     data: dict[str, Any] = {}
-    for comparison in comparisons:
-        if comparison["unit"] not in data:
-            data[comparison["unit"]] = unit_data(comparison["unit"], cells, apexes, store)
+
+    def read(unit: str) -> Any:  # a unit's series, apexes and ok cells, read once
+        if unit not in data:
+            data[unit] = unit_data(unit, cells, apexes, store)
+        return data[unit]
+
+    units = list(dict.fromkeys(c["unit"] for c in comparisons))
     tags: dict[str, int] = {}
-    # the largest first (the all-methods overviews, shown last): the workers end together
-    overview = overview_figures(
-        list(data), cells, {u: d[0] for u, d in data.items()}, plan, figs, captions
-    )
+    # the largest first (the all-methods figures, shown last): the workers end together
+    overview = overview_figures(units, cells, lambda u: read(u)[0], plan, figs, captions)
     md += signal_figures(plan, out, cells, figs, captions)
     tick("truth-signal figures")
     for comparison in comparisons:
         unit = comparison["unit"]
         tags[unit] = tags.get(unit, 0) + 1
         tag = slug(unit) + (f"__{tags[unit]}" if tags[unit] > 1 else "")
-        md += comparison_figures(comparison, data[unit], plan, figs, captions, tag)
+        md += comparison_figures(comparison, read(unit), plan, figs, captions, tag)
         tick(f"figures of {unit}")
     if joints is not None and len(joints):
         compared = [c["methods"] for c in comparisons]

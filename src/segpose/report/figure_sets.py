@@ -472,7 +472,7 @@ def comparison_figures(
 def overview_figures(
     units: list[str],
     cells: pd.DataFrame,
-    unit_series: dict[str, dict[str, pd.DataFrame]],
+    unit_series: Callable[[str], Mapping[str, pd.DataFrame]],
     plan: dict[str, Any],
     figs: Path,
     captions: dict[str, str],
@@ -489,8 +489,8 @@ def overview_figures(
         The units drawn in the figures section.
     cells : pandas.DataFrame
         The cells table.
-    unit_series : dict
-        Unit → method → stored series.
+    unit_series : callable
+        Unit → its method → stored series (read when called).
     plan : dict
         The run's plan (methods in order, display labels).
     figs : Path
@@ -506,25 +506,27 @@ def overview_figures(
     styles = method_styles(
         plan.get("methods") or list(dict.fromkeys(cells["method"])), method_labels(plan)
     )
-    drawn: list[tuple[str, Callable[[Path], str]]] = []
-    for unit in units:
-        series = unit_series.get(unit, {})
+    ok = cells[cells["status"] == "ok"]
+    several = [u for u in units if ok.loc[ok["unit"] == u, "method"].nunique() > 1]
+    by_method: list[str] = []
+    if cells["unit"].nunique() > 1 and len(ok):
+        by_method = [
+            m for m in names(figure="by_method") if np.isfinite(cells[m].astype(float)).any()
+        ]
+    # The key and the per-measure figures need the cells table only: asked for first, so the
+    # workers draw while the units' series are read. The key leads the Markdown: every
+    # overview names its methods by the codes it maps.
+    key: list[str] = []
+    if several or by_method:
+        _draw(key, captions, figs, "methods_key.png", later("figures.methods_key", styles))
+    measures: list[str] = []
+    for m in by_method:
+        draw = later("figures.measure_by_method", cells, m, styles)
+        _draw(measures, captions, figs, f"by_method__{m}.png", draw)
+    overviews: list[str] = []
+    for unit in several:
+        series = unit_series(unit)
         if len(series) > 1:
-            drawn.append(
-                (f"overview__{slug(unit)}.png", later("figures.overview", series, styles, unit))
-            )
-    if cells["unit"].nunique() > 1 and int((cells["status"] == "ok").sum()):
-        for measure in names(figure="by_method"):
-            if np.isfinite(cells[measure].astype(float)).any():
-                drawn.append(
-                    (
-                        f"by_method__{measure}.png",
-                        later("figures.measure_by_method", cells, measure, styles),
-                    )
-                )
-    md: list[str] = []
-    if drawn:  # the key first: every overview names its methods by the codes it maps
-        drawn.insert(0, ("methods_key.png", later("figures.methods_key", styles)))
-    for name, fn in drawn:
-        _draw(md, captions, figs, name, fn)
-    return md
+            draw = later("figures.overview", series, styles, unit)
+            _draw(overviews, captions, figs, f"overview__{slug(unit)}.png", draw)
+    return key + overviews + measures
