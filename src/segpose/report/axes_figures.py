@@ -195,10 +195,13 @@ def axes_figures(out: Path, figs: Path, captions: dict[str, str]) -> list[str]:
     ba = pd.read_parquet(out / "bland_altman.parquet")
     cells = pd.read_parquet(out / "cells.parquet")
     plan, store = load_plan(out), CellStore(out)
+    frames_of: dict[str, pd.DataFrame] = {}  # method → its frames, every joint's
     for joint, g in ba[ba["reference"] == "truth"].groupby("joint", sort=False):
         method = str(g["method"].iloc[0])
         # the frames of the one method drawn, not of every method (the table has them all)
-        frames = joint_angle_frames(cells[cells["method"] == method], plan, store)
+        if method not in frames_of:
+            frames_of[method] = joint_angle_frames(cells[cells["method"] == method], plan, store)
+        frames = frames_of[method]
         md += [f"### Agreement: {joint}", ""]
         draw = partial(draw_bland_altman, frames[frames["joint"] == joint], g, method)
         _draw(md, captions, figs, f"bland_altman__{joint}.png", draw)

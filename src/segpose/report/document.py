@@ -30,7 +30,7 @@ from .figure_sets import (
     unit_data,
 )
 from .formatting import to_markdown, write_tables, write_tex_document
-from .html import page_series, write_html
+from .html import trial_series, write_html
 from .labels import method_labels
 from .readings import conditions_section
 from .signals import signal_figures
@@ -144,7 +144,7 @@ def build_report(out: str | Path, progress: Callable[[str, int, int], None] | No
     # figure); the block ends when the last figure is drawn, and every figure's placeholder
     # in the Markdown (the figures section's and the tables sections') is then replaced.
     with ThreadPoolExecutor(1) as background, drawing_in_parallel(md, captions, figs):
-        series = background.submit(page_series, out)
+        series = background.submit(trial_series, cells, apexes, joints, CellStore(out))
         figure_md = _figures_section(
             plan, out, cells, apexes, joints, labels, comparisons, captions, tick
         )

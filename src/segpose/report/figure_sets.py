@@ -247,20 +247,21 @@ class _Drawing:
         self.markdown: dict[str, str] = {}
         self.futures: dict[str, Future[tuple[str, str, PageCopies]]] = {}
         self.asked: dict[str, Callable[[Path], str]] = {}
-        self.pool: ProcessPoolExecutor | None = None
+        self.pool: ProcessPoolExecutor | None = None  # None: draw in this process
+        self.broken: list[ProcessPoolExecutor] = []
         if workers > 1:
             start_drawing_processes()
             self.pool = ProcessPoolExecutor(workers, mp_context=_forkserver())
-        self.here = self.pool is None  # draw in this process
 
     def submit(self, name: str, fn: Callable[[Path], str]) -> None:
         self.asked[name] = fn
-        if not self.here and self.pool is not None:
+        if self.pool is not None:
             try:
                 self.futures[name] = self.pool.submit(_run, fn, self.figs / name)
                 return
             except BrokenProcessPool:  # a worker died earlier: draw here from now on
-                self.here = True
+                self.broken.append(self.pool)
+                self.pool = None
         self.markdown[name] = _draw_one(self.captions, self.figs, name, fn)
 
     def finish(self) -> dict[str, str]:
@@ -272,18 +273,13 @@ class _Drawing:
         try:
             for name, future in self.futures.items():
                 try:
-                    caption, error, copies = future.result()
+                    drawn = future.result()
                 except BrokenProcessPool:
-                    caption, error, copies = _run(self.asked[name], self.figs / name)
-                receive(copies)
-                if error:
-                    self.markdown[name] = f"(figure {name} could not be drawn: {error})"
-                else:
-                    self.captions[name] = caption
-                    self.markdown[name] = embed(name, caption)
+                    drawn = _run(self.asked[name], self.figs / name)
+                self.markdown[name] = _markdown(self.captions, name, drawn)
         finally:
-            if self.pool is not None:
-                self.pool.shutdown(cancel_futures=True)
+            for pool in [*self.broken, *([self.pool] if self.pool is not None else [])]:
+                pool.shutdown(cancel_futures=True)
         return self.markdown
 
 
@@ -310,8 +306,8 @@ def start_drawing_processes() -> None:
     forkserver.ensure_running()
 
 
-def _placeholder(name: str) -> str:
-    return f"\x00figure:{name}\x00"
+#: A figure's Markdown until :func:`drawing_in_parallel` ends: ``_PLACEHOLDER.format(name)``.
+_PLACEHOLDER = "\x00figure:{}\x00"
 
 
 def _draw(
@@ -325,14 +321,21 @@ def _draw(
     drawing = _DRAWING.get()
     if drawing is not None:
         drawing.submit(name, fn)
-        md += [_placeholder(name), ""]
+        md += [_PLACEHOLDER.format(name), ""]
         return
     md += [_draw_one(captions, figs, name, fn), ""]
 
 
 def _draw_one(captions: dict[str, str], figs: Path, name: str, fn: Callable[[Path], str]) -> str:
-    """Draw one figure (:func:`_run`); its Markdown, or the reason it could not be drawn."""
-    caption, error, _ = _run(fn, figs / name)  # its page copy stays in this process
+    """Draw one figure in this process; its Markdown, or the reason it could not be drawn."""
+    return _markdown(captions, name, _run(fn, figs / name))
+
+
+def _markdown(captions: dict[str, str], name: str, drawn: tuple[str, str, PageCopies]) -> str:
+    """The Markdown of a figure :func:`_run` drew (its caption and page copy kept), or the
+    reason it could not be drawn."""
+    caption, error, copies = drawn
+    receive(copies)  # the page's copy, wherever it was drawn (figure_png)
     if error:
         return f"(figure {name} could not be drawn: {error})"
     captions[name] = caption
@@ -386,9 +389,8 @@ def drawing_in_parallel(
     finally:
         _DRAWING.reset(token)
         done = drawing.finish()
-    for i, line in enumerate(md):
-        if line.startswith("\x00figure:"):
-            md[i] = done[line[len("\x00figure:") : -1]]
+    placeholders = {_PLACEHOLDER.format(name): text for name, text in done.items()}
+    md[:] = [placeholders.get(line, line) for line in md]
 
 
 def embed(name: str, caption: str) -> str:

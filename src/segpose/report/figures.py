@@ -51,7 +51,7 @@ plt.rcParams.update(
         "svg.fonttype": "none",
     }
 )
-use_figure_font()  # DejaVu Sans cut to the figures' blocks: the PDFs' font subsetting 15x faster
+use_figure_font()  # DejaVu Sans cut to the figures' blocks: the PDFs' font subsetting 6x faster
 
 
 def _key(

@@ -354,7 +354,7 @@ def spm_section(
     tables: Path,
     figs: Path,
     written: list[str],
-    captions: dict[str, str] | None = None,
+    captions: dict[str, str],
 ) -> list[str]:
     """The report's SPM section (runs with a ``[report] leaderboard``, against its baseline).
 
@@ -370,7 +370,7 @@ def spm_section(
         Where the tables and the figures go.
     written : list of str
         The table files written so far (appended to).
-    captions : dict of str to str, optional
+    captions : dict of str to str
         Figure file name → caption, completed with the figures drawn.
 
     Returns
@@ -378,7 +378,6 @@ def spm_section(
     list of str
         The section's Markdown lines (empty without a leaderboard).
     """
-    captions = {} if captions is None else captions
     board = (plan.get("report") or {}).get("leaderboard")
     if not board:
         return []

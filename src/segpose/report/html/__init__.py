@@ -10,6 +10,7 @@ docs/runner.md, "The report page".
 
 from __future__ import annotations
 
-from .page import page_series, write_html
+from .page import write_html
+from .series import trial_series
 
-__all__ = ["page_series", "write_html"]
+__all__ = ["trial_series", "write_html"]

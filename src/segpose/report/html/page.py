@@ -59,31 +59,6 @@ def _labels() -> dict[str, str]:
     return {m.name: m.label for m in MEASURES}
 
 
-def page_series(out: Path) -> tuple[dict[str, Any], str]:
-    """The page's per-trial series (:func:`~.series.trial_series`) of output directory ``out``.
-
-    Independent of the figures, so :func:`segpose.report.build_report` reads them while
-    the figures are drawn.
-
-    Parameters
-    ----------
-    out : Path
-        An output directory whose tables are written.
-
-    Returns
-    -------
-    series : dict
-        The series index (JSON-ready).
-    arrays : str
-        The series array pool (JSON text).
-    """
-    cells = pd.read_parquet(out / "cells.parquet")
-    apexes = pd.read_parquet(out / "apexes.parquet")
-    joints_file = out / "joints.parquet"
-    joints = pd.read_parquet(joints_file) if joints_file.exists() else None
-    return trial_series(cells, apexes, joints, CellStore(out))
-
-
 def page_data(
     out: Path, series: tuple[dict[str, Any], str] | None = None
 ) -> tuple[dict[str, Any], str]:
@@ -94,7 +69,7 @@ def page_data(
     out : Path
         An output directory whose report tables and figures are written.
     series : tuple, optional
-        :func:`page_series` of ``out`` if already read.
+        :func:`~.series.trial_series` of ``out`` if already made.
 
     Returns
     -------
@@ -110,7 +85,12 @@ def page_data(
         json.loads(manifest_file.read_text(encoding="utf-8")) if manifest_file.is_file() else {}
     )
     cells = pd.read_parquet(out / "cells.parquet")
-    index, arrays = series if series is not None else page_series(out)
+    if series is None:
+        apexes = pd.read_parquet(out / "apexes.parquet")
+        joints_file = out / "joints.parquet"
+        joints = pd.read_parquet(joints_file) if joints_file.exists() else None
+        series = trial_series(cells, apexes, joints, CellStore(out))
+    index, arrays = series
     n_ok = int((cells["status"] == "ok").sum())
     data = {
         "title": f"{plan['experiment']}: segpose report",
@@ -175,7 +155,7 @@ def write_html(out: str | Path, series: tuple[dict[str, Any], str] | None = None
     out : str or Path
         An output directory whose report (tables, figures) has been built.
     series : tuple, optional
-        Its :func:`page_series`, if already read (else read here).
+        Its :func:`~.series.trial_series`, if already made (else made here).
 
     Returns
     -------

@@ -267,8 +267,8 @@
   // links of the menu (#leaderboard, ...) are not views and leave the filters as they are.
   const VIEW = "#view:";
   function viewFromHash() {
-    const view = {};
     if (!location.hash.startsWith(VIEW)) return null;
+    const view = {};
     for (const part of location.hash.slice(VIEW.length).split("&")) {
       const i = part.indexOf("=");
       if (i > 0) view[decodeURIComponent(part.slice(0, i))] = decodeURIComponent(part.slice(i + 1));
