@@ -5,26 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib.pyplot as plt
-import numpy as np
+from figure_data import panels_figure
 from PIL import Image
 
 from segpose.report import figures as F
 from segpose.report.html import figure_png
-from segpose.report.styles import PALETTE
-
-
-def _figure() -> plt.Figure:
-    fig, axes = F._grid(2, 2, 1.2, sharex=True)
-    t = np.linspace(0, 3, 400)
-    for i, ax in enumerate(axes.flat):
-        ax.plot(t, np.sin((i + 1) * t), color=PALETTE[i])
-        ax.set_title(f"panel {i}")
-    return fig
 
 
 def test_the_copy_remembered_at_save_time_is_the_one_decoded_from_the_file(tmp_path: Path) -> None:
     path = tmp_path / "f.png"
-    F.save(_figure(), path)
+    F.save(panels_figure(), path)
     key = str(path.resolve())
     assert key in figure_png._REMEMBERED  # save made the copy from its canvas
     with Image.open(path) as im:
@@ -35,7 +25,7 @@ def test_the_copy_remembered_at_save_time_is_the_one_decoded_from_the_file(tmp_p
 
 def test_a_changed_file_is_read_again(tmp_path: Path) -> None:
     path = tmp_path / "f.png"
-    F.save(_figure(), path)
+    F.save(panels_figure(), path)
     other = tmp_path / "g.png"
     fig, ax = plt.subplots(figsize=(3, 2))
     ax.plot([0, 1], [1, 0])
@@ -49,7 +39,7 @@ def test_a_changed_file_is_read_again(tmp_path: Path) -> None:
 
 def test_the_copy_crosses_processes_through_handed_over_and_receive(tmp_path: Path) -> None:
     path = tmp_path / "f.png"
-    F.save(_figure(), path)
+    F.save(panels_figure(), path)
     sent = figure_png.handed_over(path)
     assert list(sent) == [str(path.resolve())] and figure_png.handed_over(path) == {}
     figure_png.receive(sent)

@@ -8,6 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pytest
+from figure_data import swing_series
 from matplotlib.collections import PathCollection
 from PIL import Image
 
@@ -147,37 +148,6 @@ def test_report_columns_are_the_methods_table_columns() -> None:
     assert "columns" not in plan["report"]
 
 
-def _series(n_methods: int) -> tuple[dict, dict]:
-    t = np.arange(0, 6, 1 / 120)
-    truth = 20 * np.sin(2 * np.pi * 0.8 * t)
-    series, apexes = {}, {}
-    rng = np.random.default_rng(0)
-    for i in range(n_methods):
-        est = truth + rng.normal(0, 0.3 * (i + 1), t.size)
-        series[f"p{i}/e"] = pd.DataFrame(
-            {
-                "time_s": t,
-                "true_deg": truth,
-                "est_deg": est,
-                "orientation_err_deg": np.abs(est - truth),
-                "position_err_mm": 1.0,
-            }
-        )
-        k = np.arange(8)
-        apexes[f"p{i}/e"] = pd.DataFrame(
-            {
-                "kind": np.where(k % 2, "min", "max"),
-                "k": k // 2,
-                "theta_true_deg": 20.0,
-                "theta_est_deg": 20.0 + rng.normal(0, 0.2, 8),
-                "e_pct": rng.normal(0, 1, 8),
-                "f_true_hz": 0.8,
-                "f_est_hz": 0.8 + rng.normal(0, 0.01, 8),
-            }
-        )
-    return series, apexes
-
-
 @pytest.fixture
 def drawn(monkeypatch: pytest.MonkeyPatch) -> list[plt.Figure]:
     """Figures passed to ``save``, kept open for inspection (files still written)."""
@@ -203,7 +173,7 @@ def _data_lines(ax: plt.Axes) -> list:
 def test_comparison_figures_are_small_multiples_with_distinct_styles(
     kind: str, drawn: list[plt.Figure], tmp_path: Path
 ) -> None:
-    series, apexes = _series(3)
+    series, apexes = swing_series(3)
     styles = F.method_styles(list(series), {m: m + "[x=1]" for m in series})
     assert len({(s.color, s.marker, s.linestyle) for s in styles.values()}) == 3
     assert len({s.color for s in styles.values()}) == 3
@@ -230,7 +200,7 @@ def test_comparison_figures_are_small_multiples_with_distinct_styles(
 
 
 def test_png_is_300_dpi_and_a_pdf_is_beside_it(tmp_path: Path) -> None:
-    series, apexes = _series(2)
+    series, apexes = swing_series(2)
     F.closeup(series, apexes, F.method_styles(list(series)), "u", tmp_path / "c.png")
     dpi = Image.open(tmp_path / "c.png").info["dpi"]
     assert dpi == pytest.approx((300, 300), abs=0.5)
@@ -314,7 +284,7 @@ def test_extreme_bins_keep_each_bins_largest_magnitude_with_its_sign() -> None:
 
 
 def test_overview_has_one_row_per_method(drawn: list[plt.Figure], tmp_path: Path) -> None:
-    series, _ = _series(5)
+    series, _ = swing_series(5)
     styles = F.method_styles(list(series))
     F.overview(series, styles, "u", tmp_path / "o.png")
     (fig,) = drawn
@@ -337,7 +307,7 @@ def test_overview_has_one_row_per_method(drawn: list[plt.Figure], tmp_path: Path
 def test_overview_of_pose_errors_is_sequential_from_zero(
     drawn: list[plt.Figure], tmp_path: Path
 ) -> None:
-    series, _ = _series(3)
+    series, _ = swing_series(3)
     for s in series.values():
         del s["est_deg"]
     F.overview(series, F.method_styles(list(series)), "u", tmp_path / "o.png")

@@ -1,7 +1,8 @@
-"""The paper's figures for the comparisons of an experiment (matplotlib, Agg backend).
+"""The paper's figures for the comparisons of an experiment (matplotlib).
 
 Each drawing function takes data frames read from the store, saves the figure as a
-300 dpi PNG and, beside it, a PDF of the same name (vector), and returns its caption.
+PDF (vector) and, beside it, a 300 dpi PNG of the same name rasterized from that PDF
+(:func:`save`), and returns its caption.
 Figure numbers refer to Senesh & Wolf (2009).
 
 Style (one rule for every figure): the truth is black; each compared method has its own
@@ -26,11 +27,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.layout_engine import ConstrainedLayoutEngine
 from matplotlib.lines import Line2D
+from matplotlib.transforms import Bbox
 
 from .fonts import use_figure_font
 from .html.figure_png import remember
 from .labels import axis_label
+from .raster import rasterize
 from .styles import Style, method_styles
 
 DPI = 300
@@ -89,8 +93,60 @@ def _key(
     )
 
 
+def tight_box(fig: plt.Figure) -> Bbox:
+    """The box, in inches, of everything ``fig`` draws (its laid-out content and its legends).
+
+    A constrained layout places what it manages (the axes with their ticks, titles, colour
+    bars) inside the figure, its pads (``w_pad``, ``h_pad``) in from the edges (matplotlib's
+    ``_constrained_layout``: the margins are made from the pads). So that box is the
+    content's, with what the layout leaves out measured and added: the figure legends and
+    texts (the key hangs below the panels) and the axis labels, which it counts by their
+    height (x) or width (y) only. This is
+    what ``Figure.get_tightbbox`` finds (tests/report/test_figures.py checks it for each
+    figure), without measuring every tick label of every axes again: that pass was 9 % of
+    the demo report's figure time. Any other figure gets ``Figure.get_tightbbox``.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        A figure whose layout has been executed.
+
+    Returns
+    -------
+    matplotlib.transforms.Bbox
+        The box, inches (as ``savefig``'s ``bbox_inches``).
+    """
+    engine = fig.get_layout_engine()
+    if not isinstance(engine, ConstrainedLayoutEngine):
+        return fig.get_tightbbox()
+    pads = engine.get()
+    x0, y0, w, h = pads["rect"]
+    width, height = fig.get_size_inches()
+    content = Bbox.from_extents(
+        x0 * width + pads["w_pad"],
+        y0 * height + pads["h_pad"],
+        (x0 + w) * width - pads["w_pad"],
+        (y0 + h) * height - pads["h_pad"],
+    )
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    to_inches = fig.dpi_scale_trans.inverted()
+    # the axis labels count in the layout by their height (an x label) or width (a y label)
+    # only: a label longer than its axes reaches past them
+    labels = [a for ax in fig.axes if ax.get_visible() for a in (ax.xaxis.label, ax.yaxis.label)]
+    unmanaged = [
+        a
+        for a in [*fig.legends, *fig.texts, *labels]
+        if a.get_visible() and (not hasattr(a, "get_text") or a.get_text())
+    ]
+    extents = [a.get_window_extent(renderer).transformed(to_inches) for a in unmanaged]
+    return Bbox.union([content, *extents])
+
+
 def save(fig: plt.Figure, path: Path) -> None:
-    """Save ``fig`` as a 300 dpi PNG at ``path`` and as a PDF beside it, then close it.
+    """Save ``fig`` as a PDF beside ``path`` and as a 300 dpi PNG at ``path``, then close it.
+
+    matplotlib draws the PDF; the PNG is that PDF rasterized (:func:`~.raster.rasterize`),
+    so the figure is drawn once and its two files show the same thing.
 
     Parameters
     ----------
@@ -99,32 +155,24 @@ def save(fig: plt.Figure, path: Path) -> None:
     path : Path
         The PNG's path (``.png``); the PDF gets the same stem.
     """
-    # The layout and the tight box once for both files. Each savefig with bbox_inches="tight"
-    # would draw twice and run the constrained layout each time (4 draws, 4 layouts); a draw
-    # without rendering before the layout would be a fifth. The engine is run by itself (it
-    # measures the artists it places; the files are byte-identical to a drawn layout's) and
-    # then removed, not set to "none": savefig still draws once without rendering before
-    # printing when the figure has any engine, even the "none" placeholder (matplotlib's
-    # print_figure). So each file costs one rendering draw and nothing more.
+    # The layout and the tight box once. savefig with bbox_inches="tight" would draw
+    # twice and run the constrained layout each time; a draw without rendering before the
+    # layout would be one more. The engine is run by itself (it measures the artists it
+    # places; the file is byte-identical to a drawn layout's) and then removed, not set to
+    # "none": savefig still draws once without rendering before printing when the figure
+    # has any engine, even the "none" placeholder (matplotlib's print_figure). So the
+    # figure costs the layout, the tight box and one rendering draw.
     engine = fig.get_layout_engine()
     if engine is not None:
         engine.execute(fig)
-    box = fig.get_tightbbox().padded(plt.rcParams["savefig.pad_inches"])
+    box = tight_box(fig).padded(plt.rcParams["savefig.pad_inches"])
     with plt.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
         fig.set_layout_engine(None)  # None with both rc layouts off: no engine at all
-    # zlib level 1, not Pillow's 6: 0.13 s instead of 0.23 s for a 2134 × 1993 figure,
-    # the file 18 % larger (the PDF beside it is the publication copy)
-    fig.savefig(
-        path,
-        dpi=DPI,
-        bbox_inches=box,
-        metadata={"Software": None},
-        pil_kwargs={"compress_level": 1},
-    )
-    # the page's copy from the pixels just rendered: the page need not decode the PNG again
-    remember(path, np.asarray(fig.canvas.buffer_rgba()))  # type: ignore[attr-defined]
-    fig.savefig(path.with_suffix(".pdf"), bbox_inches=box, metadata={"CreationDate": None})
+    pdf = path.with_suffix(".pdf")
+    fig.savefig(pdf, bbox_inches=box, metadata={"CreationDate": None})
     plt.close(fig)
+    # the page's copy from the pixels just rendered: the page need not decode the PNG again
+    remember(path, rasterize(pdf, path, DPI))
 
 
 def _grid(nrows: int, ncols: int, row_in: float, **kw: Any) -> tuple[plt.Figure, np.ndarray]:

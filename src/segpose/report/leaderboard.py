@@ -521,10 +521,9 @@ def draw_leaderboard(board: pd.DataFrame, segment: str, path: Path) -> str:
     str
         The figure's caption.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from .figures import save  # the figures' style (Agg, fonts) and how every figure is saved
 
     g = board.sort_values("orientation_mean_deg", ascending=False, kind="stable")
     y = np.arange(len(g))
@@ -575,9 +574,7 @@ def draw_leaderboard(board: pd.DataFrame, segment: str, path: Path) -> str:
     )
     ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=300)
-    fig.savefig(path.with_suffix(".pdf"))
-    plt.close(fig)
+    save(fig, path)
     return (
         f"{segment}: orientation error of the estimated bone against the truth, per trial over "
         "its scored frames (bar: mean over trials of each trial's 95th percentile, dot: mean "

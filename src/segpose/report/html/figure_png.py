@@ -1,6 +1,6 @@
 """The page's copy of each static figure: half resolution, 128 colours, base64.
 
-:func:`segpose.report.figures.save` hands the pixels it has just rendered for the 300 dpi
+:func:`segpose.report.figures.save` hands the pixels it has just rasterized for the 300 dpi
 PNG to :func:`remember`, so that the page does not decode the PNG file again (decoding
 is most of the cost of the page's figures). The page takes a figure's remembered copy
 only while the file on disk is the one it was made from (same size and modification
@@ -50,21 +50,21 @@ def _stamp(path: Path) -> tuple[int, int]:
     return st.st_size, st.st_mtime_ns
 
 
-def remember(path: Path, rgba: Any) -> None:
+def remember(path: Path, pixels: Any) -> None:
     """Keep the page copy of the PNG just written at ``path`` from its rendered pixels.
 
     Parameters
     ----------
     path : Path
         The PNG file, already written.
-    rgba : array-like
-        Its pixels, ``(height, width, 4)`` uint8 (the Agg canvas's buffer).
+    pixels : array-like
+        Its pixels, ``(height, width, 3 or 4)`` uint8 (RGB or RGBA).
     """
     from PIL import Image
 
-    image = Image.fromarray(rgba, "RGBA")
-    with Image.open(path) as written:  # the header only: the buffer must be the file's image
-        if written.size != image.size or written.mode != "RGBA":
+    image = Image.fromarray(pixels)
+    with Image.open(path) as written:  # the header only: the pixels must be the file's image
+        if written.size != image.size or written.mode != image.mode:
             return
     _REMEMBERED[str(path.resolve())] = (_stamp(path), page_png(image))
 
