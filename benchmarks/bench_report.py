@@ -1,15 +1,19 @@
 """The report is no slower than the computation it reports (issue 20, item 5).
 
 Run with ``.venv/bin/pytest benchmarks/bench_report.py --benchmark-only -s -p no:cacheprovider``
-(``make demo``'s matrix: senesh2009, 720 cells; about 4 minutes on the 2-core machine, more
-when it is shared). ``SEGPOSE_BENCH_REPORT=demo`` runs the 48-cell demo instead.
+(``make demo``'s matrix: senesh2009, 720 cells; about 2.5 minutes on the 2-core machine, more
+when it is shared). ``SEGPOSE_BENCH_REPORT=demo`` runs the 48-cell demo instead, and
+``SEGPOSE_BENCH_REPORT=sta-opendata`` the real-bone matrix (with ``../shared/data``), whose
+report is slower than its cells (README, "Benchmarks": its 594 cells take 7-8 s, and its
+report's tables read every cell's error curve for SPM).
 
 Each run computes the cells (``manifest.json`` ``timings.wall_seconds``: loading, planning,
 computing) and then the whole report, ``report.md`` with its tables, the static figures and
 ``report.html``, which :func:`segpose.report.build_report` times itself
 (``timings.report_seconds``). Both are measured in the same run, one after the other, so the
-ratio is meaningful on the shared machine. Asserted: the median ``report_seconds`` of :data:`ROUNDS` runs over their median
-``wall_seconds`` ≤ 1.
+ratio is meaningful on the shared machine. Asserted: the median ``report_seconds`` of
+:data:`ROUNDS` runs over their median ``wall_seconds`` ≤ 1 (measured 0.72: README,
+"Benchmarks").
 Between the two, the run computes the statistics of the comparisons (``tables_seconds``:
 F-tests, t-tests, mixed models, ``build_tables``); they are in neither time and printed
 beside them.
@@ -22,21 +26,15 @@ import os
 import statistics
 from pathlib import Path
 
-import pytest
-
 from segpose.plan import load_experiment
 from segpose.runner import run_experiment
 
 #: Runs, each cells then report in a fresh folder: the machine is shared, and one run's
-#: ratio has been seen anywhere from 0.84 to 1.11 with the same code; the medians of 3 are
-#: the measure (about 3 minutes in all).
+#: ratio moves by ±0.1 with the same code; the medians of 3 are the measure (about 2.5
+#: minutes in all).
 ROUNDS = int(os.environ.get("SEGPOSE_BENCH_ROUNDS", "3"))
 
 
-# Not met reliably (issue 20 item 5 stays open): the medians' ratio was 0.92 and 1.02 in two
-# runs of this benchmark, single runs 0.85-1.11; it is recorded, not asserted, until the
-# report is clearly faster than its cells.
-@pytest.mark.xfail(strict=False, reason="issue 20 item 5: report/cells 0.85-1.11 run to run")
 def test_report_takes_at_most_the_cells_time(benchmark, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     name = os.environ.get("SEGPOSE_BENCH_REPORT", "senesh2009")
     root = Path(__file__).resolve().parents[1] / "experiments"
