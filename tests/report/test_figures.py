@@ -195,7 +195,7 @@ def test_comparison_figures_are_small_multiples_with_distinct_styles(
             assert ax.get_ylabel() or ax.get_shared_y_axes().get_siblings(ax)
     labels = [t.get_text() for leg in fig.legends for t in leg.get_texts()]
     assert any(lab.startswith("A: p0/e[x=1]") for lab in labels)
-    xlabels = {ax.get_xlabel() for ax in fig.axes} - {""}
+    xlabels = ({ax.get_xlabel() for ax in fig.axes} | {fig.get_supxlabel()}) - {""}
     assert xlabels and all("(" in x or "number" in x for x in xlabels), xlabels
 
 

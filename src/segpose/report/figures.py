@@ -546,7 +546,9 @@ def backbones(
                 sel["f_true_hz"], sel["theta_true_deg"].abs(), mk, color=TRUTH, mfc="none", ms=4
             )
             ax.plot(sel["f_est_hz"], sel["theta_est_deg"].abs(), mk, color=st.color, ms=3)
-        ax.set(title=st.title, xlabel=axis_label("f_hz"))
+        ax.set_title(st.title)
+    # one x label for the shared axis: under each panel it outgrew them from four methods on
+    fig.supxlabel(axis_label("f_hz"), fontsize=plt.rcParams["axes.labelsize"])
     axes[0, 0].set_ylabel("|θ| at the apex (deg)")
     _key(fig, {m: styles[m] for m in methods}, lines=False, marker="^", method_marker="^")
     save(fig, path)

@@ -192,7 +192,10 @@ def column_kinds(df: pd.DataFrame) -> list[str]:
     kinds = []
     for c in df.columns:
         s = df[c]
-        if pd.api.types.is_bool_dtype(s) or s.map(lambda v: isinstance(v, bool | np.bool_)).all():
+        # (a column of another dtype than object holds no Python bool: not looked at per value)
+        if pd.api.types.is_bool_dtype(s) or (
+            s.dtype == object and s.map(lambda v: isinstance(v, bool | np.bool_)).all()
+        ):
             kinds.append("text")
         elif pd.api.types.is_numeric_dtype(s):
             kinds.append("count" if is_count(str(c), s) else "p" if _is_p(str(c)) else "number")
