@@ -21,6 +21,7 @@ from contextvars import ContextVar
 from dataclasses import dataclass, field
 from importlib import import_module
 from multiprocessing import forkserver
+from multiprocessing.process import BaseProcess
 from pathlib import Path
 from typing import Any
 
@@ -249,9 +250,17 @@ class _Drawing:
         self.asked: dict[str, Callable[[Path], str]] = {}
         self.pool: ProcessPoolExecutor | None = None  # None: draw in this process
         self.broken: list[ProcessPoolExecutor] = []
+        self.older: set[BaseProcess] = set()  # the processes started before the pool's
         if workers > 1:
             start_drawing_processes()
+            self.older = set(multiprocessing.active_children())
             self.pool = ProcessPoolExecutor(workers, mp_context=_forkserver())
+
+    def _break(self) -> None:
+        """The pool is broken (a worker died): draw in this process from now on."""
+        if self.pool is not None:
+            self.broken.append(self.pool)
+            self.pool = None
 
     def submit(self, name: str, fn: Callable[[Path], str]) -> None:
         self.asked[name] = fn
@@ -260,8 +269,7 @@ class _Drawing:
                 self.futures[name] = self.pool.submit(_run, fn, self.figs / name)
                 return
             except BrokenProcessPool:  # a worker died earlier: draw here from now on
-                self.broken.append(self.pool)
-                self.pool = None
+                self._break()
         self.markdown[name] = _draw_one(self.captions, self.figs, name, fn)
 
     def finish(self) -> dict[str, str]:
@@ -275,12 +283,31 @@ class _Drawing:
                 try:
                     drawn = future.result()
                 except BrokenProcessPool:
+                    self._break()
                     drawn = _run(self.asked[name], self.figs / name)
                 self.markdown[name] = _markdown(self.captions, name, drawn)
         finally:
+            if self.broken:
+                self._kill_strays()
             for pool in [*self.broken, *([self.pool] if self.pool is not None else [])]:
                 pool.shutdown(cancel_futures=True)
         return self.markdown
+
+    def _kill_strays(self) -> None:
+        """End the workers a broken pool left running, so that shutting it down returns.
+
+        When a worker dies, the pool's manager thread terminates the workers it knows of
+        and waits for them; a worker the pool spawned meanwhile (a figure submitted just
+        as the other died: the workers are spawned as figures are submitted) is neither
+        terminated nor given work, and that wait never ends (CPython 3.11's
+        ``concurrent.futures.process``, ``terminate_broken``; seen about once in 12 runs of
+        tests/report/test_figure_drawing.py's dying worker). Every process this process
+        started since the pool was made is one of its workers, and the pool is done with
+        them: killed.
+        """
+        for process in multiprocessing.active_children():
+            if process not in self.older:
+                process.kill()
 
 
 #: The :class:`_Drawing` of the :func:`drawing_in_parallel` block running; None: each
