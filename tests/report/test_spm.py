@@ -27,6 +27,9 @@ class _Store:
     def series(self, rec: dict[str, Any]) -> pd.DataFrame:
         return self.data[rec["key"]]
 
+    def series_arrays(self, rec: dict[str, Any]) -> dict[str, np.ndarray]:
+        return {c: v.to_numpy() for c, v in self.data[rec["key"]].items()}
+
 
 def _smooth(rng: np.random.Generator, n: int) -> np.ndarray:
     return gaussian_filter1d(rng.normal(size=n), 8.0, mode="wrap") * 3

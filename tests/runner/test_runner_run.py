@@ -278,6 +278,12 @@ def test_report_is_rebuilt_from_stored_results_without_recomputing(tmp_path: Pat
     key = pd.read_parquet(out / "cells.parquet")["key"].iloc[0]
     s = pd.read_feather(out / "series" / f"{key}.arrow")
     pd.testing.assert_frame_equal(s, CellStore(out).series({"series": f"series/{key}.arrow"}))
+    # and as arrays (the page's reading): the same columns, bit-identical values
+    arrays = CellStore(out).series_arrays({"series": f"series/{key}.arrow"})
+    assert arrays is not None and list(arrays) == list(s.columns)
+    for column, values in arrays.items():
+        assert np.array_equal(values, s[column].to_numpy(), equal_nan=True), column
+    assert CellStore(out).series_arrays({}) is None
     assert {"time_s", "true_deg", "est_deg", "orientation_err_deg", "bone_qw"} <= set(s.columns)
     man = json.loads((out / "manifest.json").read_text())
     assert {"experiment", "versions", "seeds", "timings", "platform"} <= set(man)

@@ -123,11 +123,11 @@ def cell_curve(
         where the cell has no orientation-error series.
     """
     rec = store.read(key)
-    s = store.series(rec) if rec else None
-    if s is None or "orientation_err_deg" not in s or len(s) < 2:
+    s = store.series_arrays(rec) if rec else None
+    if s is None or "orientation_err_deg" not in s or len(s["time_s"]) < 2:
         return None
-    t = s["time_s"].to_numpy(float)
-    e = s["orientation_err_deg"].to_numpy(float)
+    t = s["time_s"].astype(float)
+    e = s["orientation_err_deg"].astype(float)
     window = event_window(events, float(t[0]), float(t[-1])) if events else None
     if window is None:
         return normalise_time(t, e), "time"

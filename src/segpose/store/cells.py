@@ -32,6 +32,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.ipc as ipc
+import pyarrow.parquet as pq
 
 from ..analysis.compare import APEX_COLUMNS
 from ..plan.cells import Cell
@@ -287,15 +288,31 @@ class CellStore:
         DamagedStoreError
             If the series file is missing or cannot be read (truncated, not Arrow).
         """
+        table = self._series_table(rec)
+        return None if table is None else table.to_pandas()
+
+    def series_arrays(self, rec: dict[str, Any]) -> dict[str, np.ndarray] | None:
+        """:meth:`series` as one array per column (column → values), without pandas.
+
+        The same values, and the same errors; None if the record has no series. The
+        report's page reads every cell's series, and the DataFrame conversion was two
+        thirds of that reading's time.
+        """
+        table = self._series_table(rec)
+        if table is None:
+            return None
+        return {name: table.column(name).to_numpy() for name in table.column_names}
+
+    def _series_table(self, rec: dict[str, Any]) -> pa.Table | None:
         rel = rec.get("series")
         if not rel:
             return None
         path = self.out / rel
         try:
             if path.suffix == ".parquet":  # stored by an earlier version
-                return pd.read_parquet(path)
+                return pq.read_table(path)  # as pandas.read_parquet reads it
             with pa.OSFile(str(path), "rb") as source:  # into memory (no mapping left open)
-                df: pd.DataFrame = ipc.open_file(source).read_all().to_pandas()
+                table: pa.Table = ipc.open_file(source).read_all()
         except (OSError, pa.ArrowException) as exc:
             raise DamagedStoreError(path, f"the series cannot be read: {exc}") from None
-        return df
+        return table

@@ -150,7 +150,29 @@ def _lab_task(trial: str) -> tuple[str, str]:
     return "", ""
 
 
-def _apex_columns(a: pd.DataFrame, pool: ArrayPool) -> dict[str, Any]:
+#: The apex columns the page's E% and backbone plots read (the apexes table's).
+_APEX_COLUMNS = (
+    "kind",
+    "t_true_s",
+    "e_pct",
+    "f_true_hz",
+    "f_est_hz",
+    "theta_true_deg",
+    "theta_est_deg",
+)
+
+
+def _apexes_by_cell(apexes: pd.DataFrame) -> dict[Any, dict[str, np.ndarray]]:
+    """Each cell's apexes, column → values: the table split once (a mask over the whole
+    table per cell costs seconds, and a DataFrame per cell most of the rest)."""
+    columns = {c: apexes[c].to_numpy() for c in _APEX_COLUMNS}
+    return {
+        cell: {c: values[rows] for c, values in columns.items()}
+        for cell, rows in apexes.groupby("cell", sort=False).indices.items()
+    }
+
+
+def _apex_columns(a: dict[str, np.ndarray], pool: ArrayPool) -> dict[str, Any]:
     """One method's apexes as the E% and backbone plots read them: pool references (every
     apex, not thinned) and ``kind``, one letter per apex (``M`` a maximum, ``m`` a minimum)."""
     cols = {
@@ -158,10 +180,10 @@ def _apex_columns(a: pd.DataFrame, pool: ArrayPool) -> dict[str, Any]:
         "e_pct": a["e_pct"],
         "f_true_hz": a["f_true_hz"],
         "f_est_hz": a["f_est_hz"],
-        "theta_true_abs_deg": a["theta_true_deg"].abs(),
-        "theta_est_abs_deg": a["theta_est_deg"].abs(),
+        "theta_true_abs_deg": np.abs(a["theta_true_deg"].astype(float)),
+        "theta_est_abs_deg": np.abs(a["theta_est_deg"].astype(float)),
     }
-    out: dict[str, Any] = {k: pool.add(v.to_numpy(float), thin=False) for k, v in cols.items()}
+    out: dict[str, Any] = {k: pool.add(v, thin=False) for k, v in cols.items()}
     out["kind"] = "".join("M" if k == "max" else "m" for k in a["kind"])
     return out
 
@@ -169,19 +191,19 @@ def _apex_columns(a: pd.DataFrame, pool: ArrayPool) -> dict[str, Any]:
 def _unit_entry(
     unit: str,
     rows: pd.DataFrame,
-    apexes: dict[Any, pd.DataFrame],
+    apexes: dict[Any, dict[str, np.ndarray]],
     store: CellStore,
     pool: ArrayPool,
-) -> tuple[dict[str, Any], dict[str, pd.DataFrame]] | None:
+) -> tuple[dict[str, Any], dict[str, dict[str, np.ndarray]]] | None:
     """One unit's entry (None if none of its cells has a stored series) and its series."""
     from ..leaderboard import segment_type
 
     first = rows.iloc[0]
     entry: dict[str, Any] = {"unit": unit, "methods": {}, "apexes": {}, "joints": []}
-    frames: dict[str, pd.DataFrame] = {}
+    frames: dict[str, dict[str, np.ndarray]] = {}
     for _, r in rows.iterrows():
         rec = store.read(r["key"])
-        s = store.series(rec) if rec else None
+        s = store.series_arrays(rec) if rec else None
         if s is None:
             continue
         if "time" not in entry:
@@ -191,7 +213,7 @@ def _unit_entry(
         frames[r["method"]] = s
         entry["methods"][r["method"]] = {c: pool.add(s[c]) for c in METHOD_COLUMNS if c in s}
         a = apexes.get(r["cell"])
-        if a is not None and len(a):
+        if a is not None and len(a["kind"]):
             entry["apexes"][r["method"]] = _apex_columns(a, pool)
     if not frames:
         return None
@@ -210,7 +232,10 @@ def _unit_entry(
 
 
 def _joint_traces(
-    joints: pd.DataFrame, cells: pd.DataFrame, series: dict[str, pd.DataFrame], pool: ArrayPool
+    joints: pd.DataFrame,
+    cells: pd.DataFrame,
+    series: dict[str, dict[str, np.ndarray]],
+    pool: ArrayPool,
 ) -> dict[str, list[dict[str, Any]]]:
     """Trial id → its joints' true and estimated Cardan angles, per angle of the sequence."""
     from ..joints import joint_series
@@ -222,7 +247,7 @@ def _joint_traces(
             sp, sd = series.get(r["cell_proximal"]), series.get(r["cell_distal"])
             if sp is None or sd is None:
                 continue
-            true_deg, est_deg = joint_series(sp, sd, str(r["sequence"]))
+            true_deg, est_deg = joint_series(pd.DataFrame(sp), pd.DataFrame(sd), str(r["sequence"]))
             if not per_angle:
                 per_angle = [
                     {"angle": f"{name} {axis}", "true": pool.add(true_deg[:, i]), "est": {}}
@@ -265,14 +290,13 @@ def trial_series(
     pool = ArrayPool(choose_stride(cells, max_numbers))
     ok = cells[cells["status"] == "ok"]
     units: list[dict[str, Any]] = []
-    by_cell: dict[str, pd.DataFrame] = {}
+    by_cell: dict[str, dict[str, np.ndarray]] = {}
     cell_of = dict(zip(zip(ok["unit"], ok["method"]), ok["cell"]))
     # only the joints' cells are kept in memory (all of senesh2009's would be ~0.3 GB)
     needed = (
         set(joints["cell_proximal"]) | set(joints["cell_distal"]) if joints is not None else set()
     )
-    # each cell's apexes split once (a mask over the whole table per cell costs seconds)
-    apexes_of = dict(tuple(apexes.groupby("cell", sort=False)))
+    apexes_of = _apexes_by_cell(apexes)
     for unit, rows in ok.groupby("unit", sort=False):
         got = _unit_entry(str(unit), rows, apexes_of, store, pool)
         if got is None:
