@@ -292,11 +292,20 @@ class CellStore:
         return None if table is None else table.to_pandas()
 
     def series_arrays(self, rec: dict[str, Any]) -> dict[str, np.ndarray] | None:
-        """:meth:`series` as one array per column (column → values), without pandas.
+        """:meth:`series` as one array per column, without pandas (the same errors).
 
-        The same values, and the same errors; None if the record has no series. The
-        report's page reads every cell's series, and the DataFrame conversion was two
+        The report's page reads every cell's series, and the DataFrame conversion was two
         thirds of that reading's time.
+
+        Parameters
+        ----------
+        rec : dict
+            A record as returned by :meth:`read`.
+
+        Returns
+        -------
+        dict of str to ndarray, or None
+            Column → the values :meth:`series` has; None if the record has no series.
         """
         table = self._series_table(rec)
         if table is None:
