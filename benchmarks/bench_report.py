@@ -4,15 +4,15 @@ Run with ``.venv/bin/pytest benchmarks/bench_report.py --benchmark-only -s -p no
 (``make demo``'s matrix: senesh2009, 720 cells; about 2.5 minutes on the 2-core machine, more
 when it is shared). ``SEGPOSE_BENCH_REPORT=demo`` runs the 48-cell demo instead, and
 ``SEGPOSE_BENCH_REPORT=sta-opendata`` the real-bone matrix (with ``../shared/data``), whose
-report is slower than its cells (README, "Benchmarks": its 594 cells take 7-8 s, and its
-report's tables read every cell's error curve for SPM).
+report is slower than its cells (README, "Benchmarks": 1.04-1.23; its 594 cells take 6-7 s,
+and its report's tables test every cell's error curve for SPM).
 
 Each run computes the cells (``manifest.json`` ``timings.wall_seconds``: loading, planning,
 computing) and then the whole report, ``report.md`` with its tables, the static figures and
 ``report.html``, which :func:`segpose.report.build_report` times itself
 (``timings.report_seconds``). Both are measured in the same run, one after the other, so the
 ratio is meaningful on the shared machine. Asserted: the median ``report_seconds`` of
-:data:`ROUNDS` runs over their median ``wall_seconds`` ≤ 1 (measured 0.72: README,
+:data:`ROUNDS` runs over their median ``wall_seconds`` ≤ 1 (measured 0.60-0.72: README,
 "Benchmarks").
 Between the two, the run computes the statistics of the comparisons (``tables_seconds``:
 F-tests, t-tests, mixed models, ``build_tables``); they are in neither time and printed
