@@ -249,27 +249,21 @@ class _Drawing:
         self.futures: dict[str, Future[tuple[str, str, PageCopies]]] = {}
         self.asked: dict[str, Callable[[Path], str]] = {}
         self.pool: ProcessPoolExecutor | None = None  # None: draw in this process
-        self.broken: list[ProcessPoolExecutor] = []
+        self.broken = False  # a worker died: the pool takes no more figures
         self.older: set[BaseProcess] = set()  # the processes started before the pool's
         if workers > 1:
             start_drawing_processes()
             self.older = set(multiprocessing.active_children())
             self.pool = ProcessPoolExecutor(workers, mp_context=_forkserver())
 
-    def _break(self) -> None:
-        """The pool is broken (a worker died): draw in this process from now on."""
-        if self.pool is not None:
-            self.broken.append(self.pool)
-            self.pool = None
-
     def submit(self, name: str, fn: Callable[[Path], str]) -> None:
         self.asked[name] = fn
-        if self.pool is not None:
+        if self.pool is not None and not self.broken:
             try:
                 self.futures[name] = self.pool.submit(_run, fn, self.figs / name)
                 return
             except BrokenProcessPool:  # a worker died earlier: draw here from now on
-                self._break()
+                self.broken = True
         self.markdown[name] = _draw_one(self.captions, self.figs, name, fn)
 
     def finish(self) -> dict[str, str]:
@@ -283,14 +277,14 @@ class _Drawing:
                 try:
                     drawn = future.result()
                 except BrokenProcessPool:
-                    self._break()
+                    self.broken = True
                     drawn = _run(self.asked[name], self.figs / name)
                 self.markdown[name] = _markdown(self.captions, name, drawn)
         finally:
-            if self.broken:
-                self._kill_strays()
-            for pool in [*self.broken, *([self.pool] if self.pool is not None else [])]:
-                pool.shutdown(cancel_futures=True)
+            if self.pool is not None:
+                if self.broken:
+                    self._kill_strays()
+                self.pool.shutdown(cancel_futures=True)
         return self.markdown
 
     def _kill_strays(self) -> None:

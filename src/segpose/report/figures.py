@@ -101,10 +101,10 @@ def tight_box(fig: plt.Figure) -> Bbox:
     ``_constrained_layout``: the margins are made from the pads). So that box is the
     content's, with what the layout leaves out measured and added: the figure legends and
     texts (the key hangs below the panels) and the axis labels, which it counts by their
-    height (x) or width (y) only. This is
-    what ``Figure.get_tightbbox`` finds (tests/report/test_figures.py checks it for each
-    figure), without measuring every tick label of every axes again: that pass was 9 % of
-    the demo report's figure time. Any other figure gets ``Figure.get_tightbbox``.
+    height (x) or width (y) only. This holds what ``Figure.get_tightbbox`` finds
+    (tests/report/test_raster.py checks it for each figure kind), without measuring every
+    tick label of every axes again: that pass was 9 % of the demo report's figure time.
+    Any other figure gets ``Figure.get_tightbbox``.
 
     Parameters
     ----------
